@@ -1,0 +1,72 @@
+"""Rectified stereo pinhole camera: projection, triangulation and depth noise.
+
+The camera frame is the rectified left camera's optical frame (x right, y down, z forward); the
+right camera sits at ``(baseline, 0, 0)`` in it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StereoCamera:
+    """A rectified stereo pair: shared intrinsics, horizontal baseline in metres, image size."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    baseline: float
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        values = (self.fx, self.fy, self.cx, self.cy, self.baseline)
+        if not all(np.isfinite(values)):
+            raise ValueError(f"camera parameters must be finite, got {values}")
+        if self.fx <= 0 or self.fy <= 0:
+            raise ValueError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+        if self.baseline <= 0:
+            raise ValueError(f"stereo baseline must be positive, got {self.baseline} m")
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
+
+    @classmethod
+    def from_fov(
+        cls, width: int, height: int, hfov_deg: float, baseline: float
+    ) -> StereoCamera:
+        """Square-pixel camera with the principal point at the image centre."""
+        f = (width / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
+        return cls(f, f, (width - 1) / 2.0, (height - 1) / 2.0, baseline, width, height)
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsic matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def bf(self) -> float:
+        """Baseline times focal length (m px): depth = bf / disparity."""
+        return self.baseline * self.fx
+
+    def project(self, p_cam: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (N, 2) in the left image of (N, 3) camera-frame points."""
+        p = np.asarray(p_cam, dtype=float)
+        z = p[:, 2]
+        return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
+
+    def triangulate(self, uv_left: np.ndarray, disparity: np.ndarray) -> np.ndarray:
+        """Camera-frame points (N, 3) from left pixels and disparities ``x_left - x_right``."""
+        uv = np.asarray(uv_left, dtype=float).reshape(-1, 2)
+        d = np.asarray(disparity, dtype=float).reshape(-1)
+        z = self.bf / d
+        x = (uv[:, 0] - self.cx) * z / self.fx
+        y = (uv[:, 1] - self.cy) * z / self.fy
+        return np.stack([x, y, z], axis=1)
+
+    def depth_sigma(self, z: np.ndarray, sigma_disparity: float = 0.3) -> np.ndarray:
+        """Standard deviation of stereo depth: ``z^2 sigma_d / (f B)``."""
+        return np.asarray(z, dtype=float) ** 2 * sigma_disparity / self.bf
