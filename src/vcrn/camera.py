@@ -24,6 +24,10 @@ class StereoCamera:
     height: int
 
     def __post_init__(self) -> None:
+        for name in ("fx", "fy", "cx", "cy", "baseline"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        for name in ("width", "height"):
+            object.__setattr__(self, name, int(getattr(self, name)))
         values = (self.fx, self.fy, self.cx, self.cy, self.baseline)
         if not all(np.isfinite(values)):
             raise ValueError(f"camera parameters must be finite, got {values}")
@@ -35,9 +39,7 @@ class StereoCamera:
             raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
 
     @classmethod
-    def from_fov(
-        cls, width: int, height: int, hfov_deg: float, baseline: float
-    ) -> StereoCamera:
+    def from_fov(cls, width: int, height: int, hfov_deg: float, baseline: float) -> StereoCamera:
         """Square-pixel camera with the principal point at the image centre."""
         f = (width / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
         return cls(f, f, (width - 1) / 2.0, (height - 1) / 2.0, baseline, width, height)

@@ -6,9 +6,10 @@ import sys
 
 import typer
 
+from vcrn.commands import odometry
 from vcrn.errors import InputError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+app = typer.Typer(add_completion=False, no_args_is_help=True)
 
 
 @app.callback()
@@ -16,15 +17,17 @@ def _root() -> None:
     """vcrn: AUV navigation from stereo video with a virtual coordinate reference network."""
 
 
+for module in (odometry,):
+    module.register(app)
+
+
 def main() -> None:
     """Entry point: bad input ends with one line on stderr and exit status 2."""
     try:
-        app(standalone_mode=False)
+        app()
     except InputError as exc:
         print(f"vcrn: error: {exc}", file=sys.stderr)
         sys.exit(2)
-    except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except (typer.Abort, KeyboardInterrupt):
+    except KeyboardInterrupt:
         print("vcrn: aborted", file=sys.stderr)
         sys.exit(130)

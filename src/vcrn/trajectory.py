@@ -21,9 +21,7 @@ class Trajectory:
         self.timestamps = np.asarray(self.timestamps, dtype=float).reshape(-1)
         self.poses = np.asarray(self.poses, dtype=float).reshape(-1, 4, 4)
         if len(self.timestamps) != len(self.poses):
-            raise ValueError(
-                f"trajectory has {len(self.timestamps)} timestamps but {len(self.poses)} poses"
-            )
+            raise ValueError(f"trajectory has {len(self.timestamps)} timestamps but {len(self.poses)} poses")
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -65,15 +63,12 @@ class Trajectory:
         lo, hi = ts[0] - 1e-9, ts[-1] + 1e-9
         if np.any((t < lo) | (t > hi)):
             raise ValueError("requested times lie outside the trajectory's time span")
-        idx = np.clip(np.searchsorted(ts, t), 1, len(ts) - 1) if len(ts) > 1 else np.zeros(len(t), int)
-        if len(ts) > 1:
-            gap = np.minimum(np.abs(ts[idx] - t), np.abs(t - ts[idx - 1]))
-        else:
-            gap = np.abs(t - ts[0])
-        if np.any(gap > max_gap):
-            raise ValueError(f"requested times are more than {max_gap} s from any trajectory sample")
         if len(ts) == 1:
             return Trajectory(t, np.repeat(poses[:1], len(t), axis=0))
+        idx = np.clip(np.searchsorted(ts, t), 1, len(ts) - 1)
+        gap = np.minimum(np.abs(ts[idx] - t), np.abs(t - ts[idx - 1]))
+        if np.any(gap > max_gap):
+            raise ValueError(f"requested times are more than {max_gap} s from any trajectory sample")
         slerp = Slerp(ts, Rotation.from_matrix(poses[:, :3, :3]))
         out = np.repeat(np.eye(4)[None], len(t), axis=0)
         out[:, :3, :3] = slerp(np.clip(t, ts[0], ts[-1])).as_matrix()

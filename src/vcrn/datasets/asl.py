@@ -1,0 +1,189 @@
+"""EuRoC/ASL folders: ``mav0/cam0``, ``mav0/cam1`` (``data.csv``, ``sensor.yaml``, ``data/``) and
+optional ``mav0/state_groundtruth_estimate0/data.csv``.
+
+Raw cameras (pinhole + radial-tangential distortion, ``T_BS`` extrinsics) are rectified on load
+with OpenCV; the dataset's camera frame is then the *rectified* left camera, and ground truth
+(body poses) is carried through ``T_BS`` and the rectifying rotation.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from vcrn.camera import StereoCamera
+from vcrn.datasets.base import StereoDataset, load_gray
+from vcrn.datasets.formats import read_asl_groundtruth
+from vcrn.errors import InputError
+from vcrn.geometry import inv_T, make_T
+
+GT_MAX_GAP_S = 0.1
+
+
+def is_asl(path: Path) -> bool:
+    """A folder holding ``mav0/cam0`` (or the ``mav0`` folder itself)."""
+    return (path / "mav0" / "cam0").is_dir() or (path / "cam0").is_dir() and path.name == "mav0"
+
+
+@dataclass(frozen=True)
+class AslCamera:
+    """One camera's ``sensor.yaml``: raw intrinsics, distortion and ``T_body_sensor``."""
+
+    K: np.ndarray
+    distortion: np.ndarray
+    T_body_cam: np.ndarray
+    width: int
+    height: int
+
+
+def read_sensor_yaml(path: Path) -> AslCamera:
+    """Parse an EuRoC camera ``sensor.yaml`` (tolerates OpenCV's ``%YAML:1.0`` first line)."""
+    if not path.is_file():
+        raise InputError(f"{path}: camera calibration (sensor.yaml) not found")
+    text = "\n".join(line for line in path.read_text().splitlines() if not line.startswith("%YAML"))
+    try:
+        data = yaml.safe_load(text)
+        model = data.get("camera_model", "pinhole")
+        if model != "pinhole":
+            raise InputError(f"{path}: camera_model {model!r} is not supported (pinhole only)")
+        fu, fv, cu, cv = (float(v) for v in data["intrinsics"])
+        width, height = (int(v) for v in data["resolution"])
+        dist_model = data.get("distortion_model", "radial-tangential")
+        if dist_model not in ("radial-tangential", "radtan", "none"):
+            raise InputError(f"{path}: distortion_model {dist_model!r} is not supported")
+        distortion = np.asarray(data.get("distortion_coefficients", [0, 0, 0, 0]), dtype=float)
+        tbs = data["T_BS"]
+        T = np.asarray(tbs["data"] if isinstance(tbs, dict) else tbs, dtype=float).reshape(4, 4)
+    except InputError:
+        raise
+    except (yaml.YAMLError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise InputError(f"{path}: invalid camera calibration ({type(exc).__name__}: {exc})") from exc
+    values = np.concatenate([[fu, fv, cu, cv], distortion, T.reshape(-1)])
+    if not np.all(np.isfinite(values)):
+        raise InputError(f"{path}: NaN or infinite value in camera calibration")
+    if fu <= 0 or fv <= 0 or width <= 0 or height <= 0:
+        raise InputError(f"{path}: focal lengths and resolution must be positive")
+    K = np.array([[fu, 0, cu], [0, fv, cv], [0, 0, 1.0]])
+    return AslCamera(K, distortion, T, width, height)
+
+
+def read_image_list(csv_path: Path) -> dict[int, Path]:
+    """Timestamp (ns) -> image path from a camera ``data.csv``."""
+    if not csv_path.is_file():
+        raise InputError(f"{csv_path}: camera image list not found")
+    images = {}
+    for n, line in enumerate(csv_path.read_text().splitlines(), start=1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        stamp, _, name = line.partition(",")
+        try:
+            images[int(stamp)] = csv_path.parent / "data" / name.strip()
+        except ValueError as exc:
+            raise InputError(f"{csv_path}:{n}: bad row {line[:60]!r}") from exc
+    return images
+
+
+class AslDataset(StereoDataset):
+    """An ASL/EuRoC stereo folder; frames are paired by timestamp and rectified on load."""
+
+    def __init__(self, path: str | Path) -> None:
+        path = Path(path)
+        self.path = path
+        mav0 = path if path.name == "mav0" else path / "mav0"
+        cam0, cam1 = mav0 / "cam0", mav0 / "cam1"
+        left_list = read_image_list(cam0 / "data.csv")
+        right_list = read_image_list(cam1 / "data.csv")
+        stamps = sorted(
+            t for t in left_list if t in right_list and left_list[t].is_file() and right_list[t].is_file()
+        )
+        dropped = len(set(left_list) | set(right_list)) - len(stamps)
+        if dropped:
+            warnings.warn(
+                f"{mav0}: dropped {dropped} frames listed in one camera only or without an image file",
+                stacklevel=2,
+            )
+        if not stamps:
+            raise InputError(f"{mav0}: no stereo frames with both image files present")
+        self.stamps_ns = np.asarray(stamps, dtype=np.int64)
+        self.timestamps = self.stamps_ns * 1e-9
+        self.left_files = [left_list[t] for t in stamps]
+        self.right_files = [right_list[t] for t in stamps]
+
+        left_cam = read_sensor_yaml(cam0 / "sensor.yaml")
+        right_cam = read_sensor_yaml(cam1 / "sensor.yaml")
+        self.camera, self.T_cam0_rect, self._maps = _rectify(left_cam, right_cam, cam0 / "sensor.yaml")
+
+        gt_path = mav0 / "state_groundtruth_estimate0" / "data.csv"
+        if gt_path.is_file():
+            body = read_asl_groundtruth(gt_path)
+            inside = (self.timestamps >= body.timestamps[0] - 1e-9) & (
+                self.timestamps <= body.timestamps[-1] + 1e-9
+            )
+            try:
+                gt = body.interpolate(self.timestamps[inside], max_gap=GT_MAX_GAP_S)
+            except ValueError as exc:
+                raise InputError(f"{gt_path}: {exc}") from exc
+            self.ground_truth = gt.with_extrinsic(left_cam.T_body_cam @ self.T_cam0_rect)
+
+    def _load_pair(self, index: int) -> tuple[np.ndarray, np.ndarray, Path]:
+        left = load_gray(self.left_files[index])
+        right = load_gray(self.right_files[index])
+        if self._maps is not None and left.shape == right.shape == (
+            self.camera.height,
+            self.camera.width,
+        ):
+            (l1, l2), (r1, r2) = self._maps
+            left = cv2.remap(left, l1, l2, cv2.INTER_LINEAR)
+            right = cv2.remap(right, r1, r2, cv2.INTER_LINEAR)
+        return left, right, self.left_files[index]
+
+
+def _rectify(
+    left: AslCamera, right: AslCamera, calib_path: Path
+) -> tuple[StereoCamera, np.ndarray, tuple | None]:
+    """Rectified stereo camera, ``T_cam0_rect`` and the remap tables (None if already ideal)."""
+    if (left.width, left.height) != (right.width, right.height):
+        raise InputError(f"{calib_path}: left and right resolutions differ")
+    T_c1_c0 = inv_T(right.T_body_cam) @ left.T_body_cam
+    R, t = T_c1_c0[:3, :3].copy(), T_c1_c0[:3, 3].copy()
+    baseline = float(np.linalg.norm(t))
+    if baseline <= 1e-6:
+        raise InputError(f"{calib_path}: the two cameras' T_BS give a zero baseline")
+    ideal = (
+        not np.any(left.distortion)
+        and not np.any(right.distortion)
+        and np.allclose(left.K, right.K)
+        and np.allclose(R, np.eye(3), atol=1e-9)
+        and abs(t[1]) < 1e-9
+        and abs(t[2]) < 1e-9
+        and t[0] < 0
+    )
+    if ideal:
+        K = left.K
+        camera = StereoCamera(K[0, 0], K[1, 1], K[0, 2], K[1, 2], baseline, left.width, left.height)
+        return camera, np.eye(4), None
+    size = (left.width, left.height)
+    R1, R2, P1, P2, *_ = cv2.stereoRectify(
+        left.K,
+        left.distortion,
+        right.K,
+        right.distortion,
+        size,
+        R,
+        t.reshape(3, 1),
+        flags=cv2.CALIB_ZERO_DISPARITY,
+        alpha=0,
+    )
+    maps = (
+        cv2.initUndistortRectifyMap(left.K, left.distortion, R1, P1, size, cv2.CV_16SC2),
+        cv2.initUndistortRectifyMap(right.K, right.distortion, R2, P2, size, cv2.CV_16SC2),
+    )
+    rect_baseline = float(-P2[0, 3] / P2[0, 0])
+    camera = StereoCamera(P1[0, 0], P1[1, 1], P1[0, 2], P1[1, 2], rect_baseline, left.width, left.height)
+    return camera, make_T(R1.T), maps

@@ -1,0 +1,408 @@
+"""Stereo visual odometry (the paper's VNM): the trajectory position by position.
+
+Each position: stereo features -> match the local landmark map by projection with a
+constant-velocity prediction -> PnP RANSAC -> Gauss-Newton refinement on the stereo reprojection
+error -> fuse the re-observed landmarks (information-weighted) and add new ones. Landmarks seen
+over several positions average their stereo depth noise down, which keeps drift low without a
+bundle adjustment. Poses are ``T_w_cam`` with ``w`` = the first processed camera frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from vcrn.camera import StereoCamera
+from vcrn.datasets.base import StereoDataset
+from vcrn.frontend import (
+    FrontendConfig,
+    StereoFeatures,
+    StereoFrontend,
+    best_per_query,
+    hamming,
+    pairs_in_windows,
+    to_gray,
+)
+from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
+from vcrn.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """VO parameters; the same defaults serve every dataset."""
+
+    frontend: FrontendConfig = field(default_factory=FrontendConfig)
+    min_inliers: int = 20
+    search_radius_px: float = 15.0
+    lost_search_fraction: float = 0.2
+    max_hamming: int = 64
+    match_ratio: float = 0.9
+    ransac_reprojection_px: float = 2.0
+    ransac_iterations: int = 100
+    refine_iterations: int = 6
+    huber_sigma: float = 2.0
+    sigma_disparity_px: float = 0.3
+    landmark_max_age: int = 3
+    temporal_window_px: int = 11
+    seed: int = 0
+
+
+@dataclass
+class OdometryStep:
+    """The result of one processed position."""
+
+    index: int
+    timestamp: float
+    T_w_cam: np.ndarray
+    T_prev_cur: np.ndarray
+    status: str  # "init", "ok" or "failed" (pose predicted at constant velocity)
+    matches: int
+    inliers: int
+    time_ms: float
+    features: StereoFeatures
+    reason: str = ""
+
+
+class LandmarkMap:
+    """Recently seen 3D points in the odometry frame: covariance, descriptor, last image position."""
+
+    def __init__(self) -> None:
+        self.position = np.empty((0, 3))
+        self.cov = np.empty((0, 3, 3))
+        self.descriptors = np.empty((0, 32), np.uint8)
+        self.last_uv = np.empty((0, 2), np.float32)
+        self.last_seen = np.empty(0, int)
+
+    def __len__(self) -> int:
+        return len(self.position)
+
+    def add(
+        self,
+        position: np.ndarray,
+        cov: np.ndarray,
+        descriptors: np.ndarray,
+        uv: np.ndarray,
+        frame: int,
+    ) -> None:
+        self.position = np.concatenate([self.position, position])
+        self.cov = np.concatenate([self.cov, cov])
+        self.descriptors = np.concatenate([self.descriptors, descriptors])
+        self.last_uv = np.concatenate([self.last_uv, uv.astype(np.float32)])
+        self.last_seen = np.concatenate([self.last_seen, np.full(len(position), frame)])
+
+    def update(
+        self,
+        idx: np.ndarray,
+        position: np.ndarray,
+        cov: np.ndarray,
+        descriptors: np.ndarray,
+        uv: np.ndarray,
+        frame: int,
+    ) -> None:
+        """Replace landmarks ``idx`` by their posterior after a new observation."""
+        self.position[idx] = position
+        self.cov[idx] = cov
+        self.descriptors[idx] = descriptors
+        self.last_uv[idx] = uv
+        self.last_seen[idx] = frame
+
+    def prune(self, frame: int, max_age: int) -> None:
+        keep = frame - self.last_seen <= max_age
+        self.position, self.cov, self.descriptors = (
+            self.position[keep],
+            self.cov[keep],
+            self.descriptors[keep],
+        )
+        self.last_uv, self.last_seen = self.last_uv[keep], self.last_seen[keep]
+
+
+class StereoOdometry:
+    """Frame-to-map stereo VO; feed frames in order with ``process``."""
+
+    def __init__(self, camera: StereoCamera, config: OdometryConfig | None = None) -> None:
+        self.camera = camera
+        self.config = config or OdometryConfig()
+        self.frontend = StereoFrontend(camera, self.config.frontend)
+        self.map = LandmarkMap()
+        self.T_w_cam = np.eye(4)
+        self.velocity: np.ndarray | None = None
+        self.count = 0
+        self.prev_left: np.ndarray | None = None
+
+    def process(self, index: int, timestamp: float, left: np.ndarray, right: np.ndarray) -> OdometryStep:
+        """Estimate the pose of one stereo pair."""
+        start = time.perf_counter()
+        left = to_gray(left)
+        feats = self.frontend.process(left, to_gray(right))
+        T_w_prev = self.T_w_cam
+        if len(self.map) == 0:
+            status, matches, inliers, reason = "init", 0, 0, ""
+            T_w_cur = T_w_prev
+            inlier_lm = inlier_ft = np.empty(0, np.intp)
+        else:
+            T_w_cur, status, matches, inlier_lm, inlier_ft, reason = self._track(feats, left, T_w_prev)
+            inliers = len(inlier_lm)
+        self._update_map(feats, T_w_cur, inlier_ft, reset=status != "ok")
+        T_prev_cur = inv_T(T_w_prev) @ T_w_cur
+        if status == "ok":
+            self.velocity = T_prev_cur
+        self.T_w_cam = T_w_cur
+        self.count += 1
+        self.prev_left = left
+        ms = (time.perf_counter() - start) * 1000.0
+        return OdometryStep(
+            index,
+            timestamp,
+            T_w_cur.copy(),
+            T_prev_cur,
+            status,
+            matches,
+            inliers,
+            ms,
+            feats,
+            reason,
+        )
+
+    def _track(self, feats: StereoFeatures, left: np.ndarray, T_w_prev: np.ndarray):
+        c = self.config
+        T_w_pred = T_w_prev @ self.velocity if self.velocity is not None else T_w_prev
+        radius = (
+            c.search_radius_px if self.velocity is not None else c.lost_search_fraction * self.camera.width
+        )
+        lm, ft = self._match(feats, T_w_pred, radius)
+        if len(lm) < 2 * c.min_inliers and radius < c.lost_search_fraction * self.camera.width:
+            lm, ft = self._match(feats, T_w_pred, c.lost_search_fraction * self.camera.width)
+        matches = len(lm)
+        fallback = T_w_pred
+        if matches < c.min_inliers:
+            return fallback, "failed", matches, lm[:0], ft[:0], f"only {matches} map matches"
+        T_cam_w = self._ransac(self.map.position[lm], feats.keypoints[ft])
+        if T_cam_w is None:
+            return fallback, "failed", matches, lm[:0], ft[:0], "PnP RANSAC found no pose"
+        uv = self._track_subpixel(left, lm, feats, ft)
+        T_cam_w, inl, p_post, cov_post = self._refine(T_cam_w, lm, feats, ft, uv)
+        if inl.sum() < c.min_inliers:
+            return fallback, "failed", matches, lm[:0], ft[:0], f"only {int(inl.sum())} inliers"
+        self.map.update(lm[inl], p_post[inl], cov_post[inl], feats.descriptors[ft[inl]], uv[inl], self.count)
+        return inv_T(T_cam_w), "ok", matches, lm[inl], ft[inl], ""
+
+    def _match(self, feats: StereoFeatures, T_w_pred: np.ndarray, radius: float):
+        c = self.config
+        p_cam = transform_points(inv_T(T_w_pred), self.map.position)
+        front = np.flatnonzero(p_cam[:, 2] > 0.05)
+        uv = self.camera.project(p_cam[front])
+        inside = (
+            (uv[:, 0] >= 0)
+            & (uv[:, 0] < self.camera.width)
+            & (uv[:, 1] >= 0)
+            & (uv[:, 1] < self.camera.height)
+        )
+        front, uv = front[inside], uv[inside]
+        q, t = pairs_in_windows(uv, feats.keypoints.astype(float), radius, radius)
+        cost = hamming(self.map.descriptors[front[q]], feats.descriptors[t])
+        q, t, cost = best_per_query(q, t, cost, feats.keypoints, c.match_ratio, 3.0)
+        good = cost <= c.max_hamming
+        return front[q[good]], t[good]
+
+    def _ransac(self, p_w: np.ndarray, uv: np.ndarray) -> np.ndarray | None:
+        c = self.config
+        cv2.setRNGSeed(c.seed)
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+            p_w.astype(np.float64),
+            uv.astype(np.float64),
+            self.camera.K,
+            None,
+            iterationsCount=c.ransac_iterations,
+            reprojectionError=c.ransac_reprojection_px,
+            confidence=0.999,
+            flags=cv2.SOLVEPNP_SQPNP,
+        )
+        if not ok or inliers is None or len(inliers) < c.min_inliers:
+            return None
+        return make_T(cv2.Rodrigues(rvec)[0], tvec.reshape(3))
+
+    def _track_subpixel(
+        self, left: np.ndarray, lm: np.ndarray, feats: StereoFeatures, ft: np.ndarray
+    ) -> np.ndarray:
+        """Image positions of the matched landmarks, refined by KLT from their last observation.
+
+        ORB corners found at a coarser pyramid level as the scene grows sit slightly outward of
+        where they were: under forward motion that reads as too much expansion, i.e. too long a
+        translation. Aligning the previous patch removes that bias; a refined position far from
+        the ORB corner keeps the corner.
+        """
+        uv = feats.keypoints[ft].copy()
+        recent = np.flatnonzero(self.map.last_seen[lm] == self.count - 1)
+        if self.prev_left is None or len(recent) == 0:
+            return uv
+        c = self.config
+        win = (c.temporal_window_px, c.temporal_window_px)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
+        refined, status, _ = cv2.calcOpticalFlowPyrLK(
+            self.prev_left,
+            left,
+            self.map.last_uv[lm[recent]].reshape(-1, 1, 2),
+            uv[recent].reshape(-1, 1, 2).copy(),
+            winSize=win,
+            maxLevel=2,
+            criteria=criteria,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        refined = refined.reshape(-1, 2)
+        limit = 1.0 + self.frontend.level_scale[feats.octaves[ft[recent]]]
+        ok = (status.reshape(-1) == 1) & (np.linalg.norm(refined - uv[recent], axis=1) <= limit)
+        uv[recent[ok]] = refined[ok]
+        return uv
+
+    def _refine(
+        self,
+        T_cam_w: np.ndarray,
+        lm: np.ndarray,
+        feats: StereoFeatures,
+        ft: np.ndarray,
+        uv: np.ndarray,
+    ):
+        """Joint Gauss-Newton over the pose and the matched landmarks.
+
+        Residuals: left (u, v) and right u reprojection (per-level sigma, Huber), plus each
+        landmark's Gaussian prior from its past observations. Landmarks are eliminated by a
+        per-point Schur complement, so a far point whose depth is poorly known may slide along
+        its ray instead of pulling the translation: holding landmarks fixed biases the scale.
+        Returns the pose, the inlier mask and the landmarks' posterior means and covariances.
+        """
+        c, cam = self.config, self.camera
+        n = len(ft)
+        mu = self.map.position[lm]
+        info_prior = np.linalg.inv(self.map.cov[lm])
+        sigma = self.frontend.level_scale[feats.octaves[ft]]
+        uv = uv.astype(float)
+        disp = feats.disparity[ft].astype(float)
+        stereo = np.isfinite(disp)
+        meas = np.column_stack([uv, np.where(stereo, uv[:, 0] - np.nan_to_num(disp), 0.0)])
+        scale = np.column_stack([np.ones(n), np.ones(n), stereo.astype(float)]) / sigma[:, None]
+        chi2_limit = np.where(stereo, 7.815, 5.991)
+        dof = np.where(stereo, 3, 2)
+        T, p_w = T_cam_w, mu.copy()
+        H_pp = info_prior
+        for it in range(c.refine_iterations + 1):
+            R = T[:3, :3]
+            p = p_w @ R.T + T[:3, 3]
+            z = np.maximum(p[:, 2], 1e-6)
+            iz = 1.0 / z
+            pred = np.column_stack(
+                [
+                    cam.fx * p[:, 0] * iz + cam.cx,
+                    cam.fy * p[:, 1] * iz + cam.cy,
+                    cam.fx * (p[:, 0] - cam.baseline) * iz + cam.cx,
+                ]
+            )
+            r = (meas - pred) * scale
+            err2 = (r**2).sum(axis=1)
+            front = p[:, 2] > 0.05
+            inl = (err2 < chi2_limit) & front
+            if it == c.refine_iterations:
+                break
+            e = np.sqrt(err2 / dof)
+            w = np.where(e <= c.huber_sigma, 1.0, c.huber_sigma / np.maximum(e, 1e-12)) * front
+            J = np.zeros((n, 3, 3))
+            J[:, 0, 0] = cam.fx * iz
+            J[:, 0, 2] = -cam.fx * p[:, 0] * iz**2
+            J[:, 1, 1] = cam.fy * iz
+            J[:, 1, 2] = -cam.fy * p[:, 1] * iz**2
+            J[:, 2, 0] = cam.fx * iz
+            J[:, 2, 2] = -cam.fx * (p[:, 0] - cam.baseline) * iz**2
+            J *= scale[:, :, None]
+            skew = np.zeros((n, 3, 3))
+            skew[:, 0, 1], skew[:, 0, 2] = -p[:, 2], p[:, 1]
+            skew[:, 1, 0], skew[:, 1, 2] = p[:, 2], -p[:, 0]
+            skew[:, 2, 0], skew[:, 2, 1] = -p[:, 1], p[:, 0]
+            # d p_cam / d (rho, phi) = [I, -[p]x];  d p_cam / d p_w = R
+            Jc = np.concatenate([J, -np.einsum("nij,njk->nik", J, skew)], axis=2)
+            Jp = J @ R
+            Jcw = Jc * w[:, None, None]
+            Jpw = Jp * w[:, None, None]
+            H_cc = np.einsum("nij,nik->jk", Jcw, Jc)
+            H_cp = np.einsum("nij,nik->njk", Jcw, Jp)
+            H_pp = np.einsum("nij,nik->njk", Jpw, Jp) + info_prior
+            b_c = np.einsum("nij,ni->j", Jcw, r)
+            b_p = np.einsum("nij,ni->nj", Jpw, r) - np.einsum("nij,nj->ni", info_prior, p_w - mu)
+            H_pp_inv = np.linalg.inv(H_pp)
+            K = np.einsum("nij,njk->nik", H_cp, H_pp_inv)
+            S = H_cc - np.einsum("nij,nkj->ik", K, H_cp)
+            b = b_c - np.einsum("nij,nj->i", K, b_p)
+            try:
+                xi = np.linalg.solve(S, b)
+            except np.linalg.LinAlgError:
+                break
+            dp = np.einsum("nij,nj->ni", H_pp_inv, b_p - np.einsum("nji,j->ni", H_cp, xi))
+            T = make_T(exp_so3(xi[3:]), xi[:3]) @ T
+            p_w = p_w + dp
+            if np.linalg.norm(xi) < 1e-10:
+                break
+        return T, inl, p_w, np.linalg.inv(H_pp)
+
+    def _update_map(self, feats: StereoFeatures, T_w_cam: np.ndarray, ft: np.ndarray, reset: bool) -> None:
+        """Start landmarks at the current frame's stereo points that matched no landmark."""
+        c = self.config
+        if reset:
+            self.map = LandmarkMap()
+        new = feats.has_depth.copy()
+        new[ft] = False
+        if new.any():
+            cov_cam = stereo_covariance(
+                self.camera, feats, new, self.frontend.level_scale, c.sigma_disparity_px
+            )
+            R = T_w_cam[:3, :3]
+            p_w = transform_points(T_w_cam, feats.points_cam[new].astype(float))
+            cov_w = np.einsum("ij,njk,lk->nil", R, cov_cam, R)
+            self.map.add(p_w, cov_w, feats.descriptors[new], feats.keypoints[new], self.count)
+        self.map.prune(self.count, c.landmark_max_age)
+
+
+def stereo_covariance(
+    camera: StereoCamera,
+    feats: StereoFeatures,
+    rows: np.ndarray,
+    level_scale: np.ndarray,
+    sigma_d: float,
+) -> np.ndarray:
+    """(K, 3, 3) camera-frame covariance of the triangulated points ``rows`` (a mask with depth),
+    from pixel noise (per pyramid level) and disparity noise."""
+    p = feats.points_cam[rows].astype(float)
+    d = feats.disparity[rows].astype(float)
+    s_px = level_scale[feats.octaves[rows]]
+    J = np.zeros((len(p), 3, 3))
+    J[:, 0, 0] = p[:, 2] / camera.fx
+    J[:, 1, 1] = p[:, 2] / camera.fy
+    J[:, :, 2] = -p / d[:, None]
+    S = np.zeros((len(p), 3, 3))
+    S[:, 0, 0] = S[:, 1, 1] = s_px**2
+    S[:, 2, 2] = (sigma_d * s_px) ** 2
+    return np.einsum("nij,njk,nlk->nil", J, S, J) + np.eye(3) * 1e-9
+
+
+def run_odometry(
+    dataset: StereoDataset,
+    config: OdometryConfig | None = None,
+    step: int = 1,
+    max_frames: int | None = None,
+) -> Iterator[OdometryStep]:
+    """Process every ``step``-th frame of a dataset in order, yielding one result per position."""
+    if step < 1:
+        raise ValueError(f"step must be >= 1, got {step}")
+    vo = StereoOdometry(dataset.camera, config)
+    indices = range(0, len(dataset), step)
+    if max_frames is not None:
+        indices = indices[:max_frames]
+    for i in indices:
+        frame = dataset[i]
+        yield vo.process(frame.index, frame.timestamp, frame.left, frame.right)
+
+
+def trajectory_of(steps: list[OdometryStep]) -> Trajectory:
+    """The estimated poses ``T_w_cam`` of processed positions as a trajectory."""
+    return Trajectory([s.timestamp for s in steps], [s.T_w_cam for s in steps])
