@@ -294,26 +294,27 @@ def block_match_rows(
     idx = np.flatnonzero(ok)
     if len(idx) == 0:
         return d, dy, ok
-    masks = _window_masks(size, window, side_window, side_offset)  # (size*size, 5)
+    boxes = _window_boxes(size, window, side_window, side_offset)
     off = np.arange(-h, h + 1)
     L = left[yi[idx, None, None] + off[None, :, None], xi[idx, None, None] + off[None, None, :]]
-    L = L.reshape(len(idx), -1).astype(np.float32)
+    L = L.astype(np.float32)
     rows = np.arange(-h - 1, h + 2)
     cols = np.arange(-radius - h, radius + h + 1)
     strip = right[yi[idx, None, None] + rows[None, :, None], xr[idx, None, None] + cols[None, None, :]]
     strip = strip.astype(np.float32)
-    cand = np.lib.stride_tricks.sliding_window_view(strip[:, 1:-1, :], size, axis=2)  # (m, size, K, size)
-    cand = cand.transpose(0, 2, 1, 3).reshape(len(idx), 2 * radius + 1, -1)  # (m, K, size*size)
-    area = masks.sum(axis=0)
-    mean_L = (L @ masks) / area  # (m, 5)
-    L_zero = (L[:, :, None] - mean_L[:, None, :]) * masks[None]  # (m, size*size, 5)
-    sum_R = cand @ masks
-    sum_R2 = (cand * cand) @ masks
-    cross = cand @ L_zero  # (m, K, 5)
-    ssd = (L_zero**2).sum(axis=1)[:, None, :] + sum_R2 - sum_R**2 / area - 2.0 * cross
+    cand = np.lib.stride_tricks.sliding_window_view(strip[:, 1:-1, :], size, axis=2).transpose(0, 2, 1, 3)
+    area = np.array([(y1 - y0) * (x1 - x0) for y0, y1, x0, x1 in boxes], np.float32)
+    sum_L = _box_sums(L, boxes)  # (m, 5)
+    sum_L2 = _box_sums(L * L, boxes)
+    sum_R = _box_sums(cand, boxes)  # (m, K, 5)
+    sum_R2 = _box_sums(cand * cand, boxes)
+    sum_LR = _box_sums(cand * L[:, None], boxes)
+    # zero-mean SSD over each window: both variances minus twice the covariance
+    ssd = (sum_L2 - sum_L**2 / area)[:, None, :] + sum_R2 - sum_R**2 / area
+    ssd -= 2.0 * (sum_LR - sum_L[:, None, :] * sum_R / area)
     best, sub, agree = _parabola_min(ssd[:, :, 0])
     side = []
-    for j in range(1, masks.shape[1]):
+    for j in range(1, len(boxes)):
         b, s_, inside = _parabola_min(ssd[:, :, j])
         agree &= inside
         side.append(b + s_ - best - sub)
@@ -321,19 +322,17 @@ def block_match_rows(
     for a, b in ((side[0], side[1]), (side[2], side[3])):
         agree &= np.abs(0.5 * (a + b)) <= max_side_disagreement
         agree &= np.maximum(np.abs(a), np.abs(b)) <= max_side_slope
+    # vertical offset: the main window's cost one row up and one row down at the best shift
     rr = np.arange(len(idx))
-    main = masks[:, 0]
+    y0, y1, x0, x1 = boxes[0]
+    at_best = np.lib.stride_tricks.sliding_window_view(strip, size, axis=2)[rr, :, best, :]
+    main_L = L[:, y0:y1, x0:x1]
+    main_L = main_L - main_L.mean(axis=(1, 2), keepdims=True)
     centre = ssd[rr, best, 0]
     vert = []
     for r0 in (0, 2):
-        patch = strip[
-            rr[:, None, None],
-            r0 + np.arange(size)[None, :, None],
-            best[:, None, None] + np.arange(size)[None, None, :],
-        ]
-        patch = patch.reshape(len(idx), -1)
-        mean_p = (patch @ main) / area[0]
-        vert.append(((L - mean_L[:, :1]) - (patch - mean_p[:, None])) ** 2 @ main)
+        patch = at_best[:, r0 + y0 : r0 + y1, x0:x1]
+        vert.append(((main_L - (patch - patch.mean(axis=(1, 2), keepdims=True))) ** 2).sum(axis=(1, 2)))
     denom = vert[0] - 2 * centre + vert[1]
     v_ok = denom > 0
     dy_sub = np.where(v_ok, 0.5 * (vert[0] - vert[1]) / np.where(v_ok, denom, 1.0), 0.0)
@@ -344,8 +343,15 @@ def block_match_rows(
     return d, dy, ok
 
 
-def _window_masks(size: int, window: int, side_window: int, side_offset: int) -> np.ndarray:
-    """Flattened masks of the main window and the four side windows inside a ``size`` square."""
+def _box_sums(images: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> np.ndarray:
+    """Sums of ``images[..., y0:y1, x0:x1]`` for each box (y0, y1, x0, x1): shape (..., B)."""
+    return np.stack([images[..., y0:y1, x0:x1].sum(axis=(-2, -1)) for y0, y1, x0, x1 in boxes], axis=-1)
+
+
+def _window_boxes(
+    size: int, window: int, side_window: int, side_offset: int
+) -> list[tuple[int, int, int, int]]:
+    """The main window and the four side windows as (y0, y1, x0, x1) inside a ``size`` square."""
     c = size // 2
     out = []
     for dx, dy, w in (
@@ -355,11 +361,9 @@ def _window_masks(size: int, window: int, side_window: int, side_offset: int) ->
         (0, -side_offset, side_window),
         (0, side_offset, side_window),
     ):
-        m = np.zeros((size, size), np.float32)
         r = w // 2
-        m[c + dy - r : c + dy + r + 1, c + dx - r : c + dx + r + 1] = 1.0
-        out.append(m.reshape(-1))
-    return np.stack(out, axis=1)
+        out.append((c + dy - r, c + dy + r + 1, c + dx - r, c + dx + r + 1))
+    return out
 
 
 def _parabola_min(costs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
