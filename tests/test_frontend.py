@@ -33,3 +33,16 @@ def test_pairs_in_windows_matches_brute_force():
     dy = np.abs(q[:, None, 1] - t[None, :, 1]) <= 3.0
     want = {(int(i), int(j)) for i, j in np.argwhere(dx & dy)}
     assert got == want and len(want) > 100
+
+
+def test_best_per_query_when_the_ratio_test_rejects_everything():
+    from vcrn.frontend import best_per_query
+
+    q = np.array([0, 0])
+    t = np.array([0, 1])
+    cost = np.array([10, 10])
+    xy = np.array([[0.0, 0.0], [50.0, 0.0]])
+    bq, bt, bc = best_per_query(q, t, cost, xy, ratio=0.8, distinct_px=3.0)
+    assert len(bq) == len(bt) == len(bc) == 0
+    bq, bt, _ = best_per_query(q, t, cost)
+    assert bq.tolist() == [0] and bt.tolist() == [0]

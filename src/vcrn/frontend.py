@@ -144,6 +144,8 @@ def best_per_query(
         rival = np.minimum.reduceat(np.where(far, cost, np.iinfo(np.int64).max // 4), starts)
         first[starts[cost[starts] >= ratio * rival]] = False
     q, t, cost = q[first], t[first], cost[first]
+    if len(q) == 0:
+        return q, t, cost
     order = np.argsort(t.astype(np.int64) * span + cost, kind="stable")
     q, t, cost = q[order], t[order], cost[order]
     first = np.r_[True, t[1:] != t[:-1]]
