@@ -1,10 +1,12 @@
 """Stereo visual odometry (the paper's VNM): the trajectory position by position.
 
 Each position: stereo features -> match the local landmark map by projection with a
-constant-velocity prediction -> PnP RANSAC -> Gauss-Newton refinement on the stereo reprojection
-error -> fuse the re-observed landmarks (information-weighted) and add new ones. Landmarks seen
-over several positions average their stereo depth noise down, which keeps drift low without a
-bundle adjustment. Poses are ``T_w_cam`` with ``w`` = the first processed camera frame.
+constant-velocity prediction -> refine the matched positions by KLT from their last observation
+-> PnP RANSAC -> joint Gauss-Newton over the pose and the matched landmarks (stereo reprojection
+error plus each landmark's Gaussian prior, landmarks eliminated by Schur complement) -> the
+landmarks take their posterior, unmatched stereo points become new landmarks. Landmarks seen over
+several positions average their depth noise down; points too far for a trusted stereo depth give
+bearing only. Poses are ``T_w_cam`` with ``w`` = the first processed camera frame.
 """
 
 from __future__ import annotations
@@ -30,6 +32,8 @@ from vcrn.frontend import (
 from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
 from vcrn.trajectory import Trajectory
 
+FAR_SIGMA_FACTOR = 30.0  # disparity sigma multiplier for points too far for a trusted depth
+
 
 @dataclass(frozen=True)
 class OdometryConfig:
@@ -46,6 +50,7 @@ class OdometryConfig:
     refine_iterations: int = 6
     huber_sigma: float = 2.0
     sigma_disparity_px: float = 0.3
+    max_relative_depth_sigma: float = 0.01
     landmark_max_age: int = 3
     temporal_window_px: int = 11
     seed: int = 0
@@ -354,7 +359,12 @@ class StereoOdometry:
         new[ft] = False
         if new.any():
             cov_cam = stereo_covariance(
-                self.camera, feats, new, self.frontend.level_scale, c.sigma_disparity_px
+                self.camera,
+                feats,
+                new,
+                self.frontend.level_scale,
+                c.sigma_disparity_px,
+                c.max_relative_depth_sigma,
             )
             R = T_w_cam[:3, :3]
             p_w = transform_points(T_w_cam, feats.points_cam[new].astype(float))
@@ -369,6 +379,7 @@ def stereo_covariance(
     rows: np.ndarray,
     level_scale: np.ndarray,
     sigma_d: float,
+    max_relative_sigma: float,
 ) -> np.ndarray:
     """(K, 3, 3) camera-frame covariance of the triangulated points ``rows`` (a mask with depth),
     from pixel noise (per pyramid level) and disparity noise."""
@@ -381,7 +392,11 @@ def stereo_covariance(
     J[:, :, 2] = -p / d[:, None]
     S = np.zeros((len(p), 3, 3))
     S[:, 0, 0] = S[:, 1, 1] = s_px**2
-    S[:, 2, 2] = (sigma_d * s_px) ** 2
+    # stereo depth is trusted only where its relative error sigma_d / d is small: a far point's
+    # disparity is as exposed to a residual calibration offset as a near one's, but that offset is
+    # a large share of a small disparity; beyond the limit the point gives bearing, not depth
+    far = sigma_d / d > max_relative_sigma
+    S[:, 2, 2] = (sigma_d * s_px * np.where(far, FAR_SIGMA_FACTOR, 1.0)) ** 2
     return np.einsum("nij,njk,nlk->nil", J, S, J) + np.eye(3) * 1e-9
 
 
