@@ -109,8 +109,9 @@ def pairs_in_windows(
 
 
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise Hamming distance of two (N, 32) uint8 descriptor arrays."""
-    return np.bitwise_count(a ^ b).sum(axis=1, dtype=np.int32)
+    """Row-wise Hamming distance of two (N, 32) uint8 descriptor arrays (compared as 4 uint64)."""
+    x = np.ascontiguousarray(a).view(np.uint64) ^ np.ascontiguousarray(b).view(np.uint64)
+    return np.bitwise_count(x).sum(axis=1, dtype=np.int32)
 
 
 def best_per_query(

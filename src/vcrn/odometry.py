@@ -47,7 +47,7 @@ class OdometryConfig:
     match_ratio: float = 0.9
     ransac_reprojection_px: float = 2.0
     ransac_iterations: int = 100
-    refine_iterations: int = 6
+    refine_iterations: int = 4
     huber_sigma: float = 2.0
     sigma_disparity_px: float = 0.3
     max_relative_depth_sigma: float = 0.01
