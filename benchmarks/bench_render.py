@@ -1,0 +1,77 @@
+"""Time per 1200x900 stereo pair: rendering + water model + read-back of two colour images and
+the left depth, along a straight pass over the cluster at 4 m altitude.
+
+    .venv/bin/python benchmarks/bench_render.py [--frames 20] [--raycast]
+
+Prints wall and process-CPU milliseconds per pair for each configuration (the GL backend runs on
+llvmpipe threads, so CPU time above wall time means it used more than one core).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from vcrn.camera import StereoCamera
+from vcrn.geometry import make_T
+from vcrn.sim.render import make_renderer
+from vcrn.sim.scene import build_scene
+
+
+def poses(scene, n: int) -> list[np.ndarray]:
+    """Camera poses looking down, 4 m above what lies beneath, from (-12, -1) to (12, 1)."""
+    R = np.diag([1.0, -1.0, -1.0])
+    xs = np.linspace(-12.0, 12.0, n)
+    ys = np.linspace(-1.0, 1.0, n)
+    z = scene.surface_height(xs, ys) + 4.0
+    return [make_T(R, (x, y, zz)) for x, y, zz in zip(xs, ys, z, strict=True)]
+
+
+def time_pairs(renderer, path: list[np.ndarray]) -> tuple[float, float]:
+    """Median wall and mean CPU milliseconds per stereo pair (after one warm-up render)."""
+    renderer.render(path[0], 0)
+    walls = []
+    cpu0 = time.process_time()
+    for k, T in enumerate(path):
+        t0 = time.perf_counter()
+        renderer.render(T, k)
+        walls.append(time.perf_counter() - t0)
+    cpu = (time.process_time() - cpu0) / len(path)
+    return 1000 * float(np.median(walls)), 1000 * cpu
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--raycast", action="store_true", help="also time the ray-cast fallback (slow)")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    scene = build_scene(0)
+    print(f"build_scene: {1000 * (time.perf_counter() - t0):.0f} ms")
+    camera = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
+    path = poses(scene, args.frames)
+    configs = [
+        ("gl", "coastal", True),
+        ("gl", "coastal", False),
+        ("gl", "none", True),
+        ("gl", "turbid", True),
+    ]
+    if args.raycast:
+        configs.append(("raycast", "coastal", False))
+    for backend, water, antialias in configs:
+        t0 = time.perf_counter()
+        renderer = make_renderer(scene, camera, water=water, backend=backend, antialias=antialias)
+        setup = 1000 * (time.perf_counter() - t0)
+        frames = path if backend == "gl" else path[:3]
+        wall, cpu = time_pairs(renderer, frames)
+        renderer.close()
+        print(
+            f"{backend:8s} water={water:8s} antialias={antialias!s:5s} setup {setup:6.0f} ms   "
+            f"per stereo pair: {wall:6.1f} ms wall (median), {cpu:6.1f} ms CPU (mean)"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Virtual subsea scene simulator: scene, rendering, water, trajectories and mission output."""

@@ -1,0 +1,89 @@
+"""The renderer interface: a stereo pair and the left depth from a left-camera pose.
+
+Two backends draw the same scene with the same shading and water model: ``gl`` (moderngl on a
+headless EGL context, the fast path) and ``raycast`` (trimesh + embreex, exact depth, slow, for
+machines without GL). ``auto`` tries GL and falls back to ray casting with a one-line notice.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from vcrn.camera import StereoCamera
+from vcrn.errors import InputError
+from vcrn.geometry import make_T
+from vcrn.sim.scene import Scene
+from vcrn.sim.water import water_model
+
+BACKENDS = ("auto", "gl", "raycast")
+
+
+@dataclass
+class StereoRender:
+    """One rendered stereo pair; ``depth`` is the left camera's z-depth (``inf`` where empty)."""
+
+    left: np.ndarray  # (H, W, 3) uint8 RGB
+    right: np.ndarray  # (H, W, 3) uint8 RGB
+    depth: np.ndarray  # (H, W) float32 metres
+
+
+class Renderer(Protocol):
+    """Draws the scene seen from ``T_sps_cam`` (the left camera's optical frame in SPS)."""
+
+    def render(self, T_sps_cam: np.ndarray, frame_index: int = 0) -> StereoRender: ...
+
+    def close(self) -> None: ...
+
+
+def right_camera_pose(T_sps_cam: np.ndarray, camera: StereoCamera) -> np.ndarray:
+    """``T_sps_right``: the right camera sits at ``(baseline, 0, 0)`` in the left camera frame."""
+    return T_sps_cam @ make_T(t=(camera.baseline, 0.0, 0.0))
+
+
+def check_pose(T_sps_cam: np.ndarray) -> np.ndarray:
+    """The pose as a float 4x4 rigid transform; ``ValueError`` otherwise."""
+    T = np.asarray(T_sps_cam, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"T_sps_cam must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise ValueError("T_sps_cam rotation is not orthonormal with det +1")
+    return T
+
+
+def make_renderer(
+    scene: Scene,
+    camera: StereoCamera,
+    water: str = "coastal",
+    seed: int = 0,
+    backend: str = "auto",
+    antialias: bool = True,
+) -> Renderer:
+    """A renderer for this scene and camera; noise is seeded by ``(seed, frame_index)``.
+
+    ``antialias`` turns on 4x multisampling in GL (sub-pixel accurate edges and corners); the
+    ray caster does not antialias, so the two agree pixel for pixel only with ``antialias=False``.
+    """
+    model = water_model(water)
+    if backend not in BACKENDS:
+        raise InputError(f"unknown render backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if backend in ("auto", "gl"):
+        try:
+            from vcrn.sim.render_gl import GLRenderer
+
+            return GLRenderer(scene, camera, model, seed, samples=4 if antialias else 0)
+        except Exception as exc:  # no GL context, driver or moderngl: fall back if allowed
+            if backend == "gl":
+                raise
+            reason = (str(exc).strip().splitlines() or [""])[0]
+            print(
+                f"vcrn: no GL context ({type(exc).__name__}: {reason}); ray casting instead (slow)",
+                file=sys.stderr,
+            )
+    from vcrn.sim.render_raycast import RaycastRenderer
+
+    return RaycastRenderer(scene, camera, model, seed)

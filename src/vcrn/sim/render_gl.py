@@ -1,0 +1,321 @@
+"""GL backend: moderngl on a headless EGL context (Mesa llvmpipe on CPU machines).
+
+Pass 1 draws the objects (flat-shaded, painted) and the visible seabed tiles (textured by
+``shaders/seabed.glsl``), lit and attenuated in the fragment shader, into a float radiance target
+plus a linear z-depth target. Pass 2 (``shaders/post.frag``) applies blur, vignetting, sensor
+noise and gamma into an 8-bit target. No multisampling, no mipmaps: the ray-cast backend
+reproduces exactly this sampling.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import moderngl
+import numpy as np
+
+from vcrn.camera import StereoCamera
+from vcrn.geometry import inv_T
+from vcrn.sim.render import StereoRender, check_pose, right_camera_pose
+from vcrn.sim.scene import Scene
+from vcrn.sim.texture import texture_stack
+from vcrn.sim.water import WaterModel, lamp_positions, noise_salt
+
+SHADERS = Path(__file__).parent / "shaders"
+NEAR = 0.05
+FAR = 300.0
+
+
+def projection_matrix(camera: StereoCamera, near: float = NEAR, far: float = FAR) -> np.ndarray:
+    """Camera frame -> clip space; pixel (u, v) of the pinhole model lands on window (u+.5, v+.5).
+
+    Image row 0 maps to GL window row 0, so the read-back rows are already in image order.
+    """
+    W, H = camera.width, camera.height
+    return np.array(
+        [
+            [2 * camera.fx / W, 0.0, 2 * (camera.cx + 0.5) / W - 1, 0.0],
+            [0.0, 2 * camera.fy / H, 2 * (camera.cy + 0.5) / H - 1, 0.0],
+            [0.0, 0.0, (far + near) / (far - near), -2 * far * near / (far - near)],
+            [0.0, 0.0, 1.0, 0.0],
+        ]
+    )
+
+
+def _mat(M: np.ndarray) -> bytes:
+    """A 4x4 matrix as GLSL's column-major float32 bytes."""
+    return np.ascontiguousarray(M.T, dtype="f4").tobytes()
+
+
+class GLRenderer:
+    """Renders stereo pairs of a scene with moderngl; see the module docstring."""
+
+    def __init__(
+        self, scene: Scene, camera: StereoCamera, water: WaterModel, seed: int = 0, samples: int = 4
+    ) -> None:
+        if samples not in (0, 4):
+            raise ValueError(f"multisampling must be 0 (off) or 4, got {samples}")
+        self.samples = samples
+        self.scene = scene
+        self.camera = camera
+        self.water = water
+        self.seed = seed
+        self.ctx = moderngl.create_standalone_context(backend="egl")
+        try:
+            self._build()
+        except Exception:
+            self.ctx.release()
+            raise
+
+    def _program(self, vertex: str, fragment: str, defines: str = "", library: str = "") -> moderngl.Program:
+        """Compile with ``#version`` and the ``#define`` switches prepended (no runtime branches:
+        llvmpipe executes both sides of a branch)."""
+        head = "#version 330\n" + defines
+        return self.ctx.program(
+            vertex_shader=head + (SHADERS / vertex).read_text(),
+            fragment_shader=head + library + (SHADERS / fragment).read_text(),
+        )
+
+    def _float_texture(self, array: np.ndarray, repeat: bool, linear: bool) -> moderngl.Texture:
+        a = np.ascontiguousarray(array, dtype="f4")
+        comps = a.shape[2]
+        tex = self.ctx.texture((a.shape[1], a.shape[0]), comps, a.tobytes(), dtype="f4")
+        f = moderngl.LINEAR if linear else moderngl.NEAREST
+        tex.filter = (f, f)
+        tex.repeat_x = tex.repeat_y = repeat
+        return tex
+
+    def _build(self) -> None:
+        ctx, cam, scene, w = self.ctx, self.camera, self.scene, self.water
+        lamps = f"#define N_LAMPS {len(w.lamp_offsets)}\n"
+        library = scene.texture.glsl_defines() + (SHADERS / "seabed.glsl").read_text()
+        self.seabed_prog = self._program("scene.vert", "scene.frag", lamps + "#define TEXTURED\n", library)
+        self.object_prog = self._program("scene.vert", "scene.frag", lamps)
+        switches = (
+            ("BLUR", w.blur_sigma_px > 0),
+            ("VIGNETTING", w.vignetting > 0),
+            ("NOISE", w.read_noise > 0 or w.shot_noise > 0),
+        )
+        self.post_prog = self._program(
+            "post.vert", "post.frag", "".join(f"#define {n}\n" for n, on in switches if on)
+        )
+        self.blur_prog = self._program("post.vert", "blur.frag")
+        self._upload_seabed_textures()
+
+        verts = scene.seabed_vertices().astype("f4")
+        normals = scene.seabed_normals.reshape(-1, 3).astype("f4")
+        seabed_vbo = ctx.buffer(np.hstack([verts, normals]).tobytes())
+        tiles = scene.seabed_tiles()
+        self.tile_boxes = np.array([[lo, hi] for _, lo, hi in tiles])
+        counts = np.array([len(t) * 3 for t, _, _ in tiles])
+        self.tile_first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.tile_count = counts
+        ibo = ctx.buffer(np.concatenate([t.reshape(-1) for t, _, _ in tiles]).astype("i4").tobytes())
+        self.seabed_vao = ctx.vertex_array(
+            self.seabed_prog,
+            [(seabed_vbo, "3f 3f", "a_position", "a_normal")],
+            ibo,
+            index_element_size=4,
+        )
+        tris, tri_normals, colours = scene.object_triangles()
+        obj = np.hstack(
+            [tris.reshape(-1, 3), np.repeat(tri_normals, 3, axis=0), np.repeat(colours, 3, axis=0)]
+        ).astype("f4")
+        self.object_vao = ctx.vertex_array(
+            self.object_prog,
+            [(ctx.buffer(obj.tobytes()), "3f 3f 3f", "a_position", "a_normal", "a_colour")],
+        )
+        size = (cam.width, cam.height)
+        self.radiance_tex = ctx.texture(size, 4, dtype="f4")  # rgb radiance, a z-depth
+        self.blurred_tex = ctx.texture(size, 4, dtype="f4")
+        for t in (self.radiance_tex, self.blurred_tex):
+            t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        if self.samples:
+            # seabed once per pixel; objects multisampled over the seabed's depth; resolve.frag
+            self.seabed_tex = ctx.texture(size, 4, dtype="f4")
+            self.seabed_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.seabed_fbo = ctx.framebuffer([self.seabed_tex], ctx.depth_renderbuffer(size))
+            self.samples_tex = ctx.texture(size, 4, samples=self.samples, dtype="f4")
+            depth = ctx.depth_renderbuffer(size, samples=self.samples)
+            self.scene_fbo = ctx.framebuffer([self.samples_tex], depth)
+            self.depth_prog = self._program("depth.vert", "depth.frag")
+            self.seabed_depth_vao = ctx.vertex_array(
+                self.depth_prog, [(seabed_vbo, "3f 12x", "a_position")], ibo, index_element_size=4
+            )
+            self.resolve_prog = self._program(
+                "post.vert", "resolve.frag", f"#define SAMPLES {self.samples}\n"
+            )
+            self.resolve_prog["u_samples"] = 1
+            self.resolve_prog["u_seabed"] = 2
+            self.resolve_prog["u_b_inf"] = w.veiling_light
+            self.resolve_vao = ctx.vertex_array(self.resolve_prog, [])
+            self.resolve_fbo = ctx.framebuffer([self.radiance_tex])
+        else:
+            self.scene_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
+        self.blur_fbo = ctx.framebuffer([self.blurred_tex])
+        self.post_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
+        self.post_vao = ctx.vertex_array(self.post_prog, [])
+        self.blur_vao = ctx.vertex_array(self.blur_prog, [])
+        self.projection = projection_matrix(cam)
+        self._set_constant_uniforms()
+
+    def _upload_seabed_textures(self) -> None:
+        """Upload the real textures, cell tables and noise lattices; bind them to units 3+."""
+        tex = self.scene.texture
+        stack = texture_stack()
+        layers = self.ctx.texture_array(
+            (stack.shape[2], stack.shape[1], stack.shape[0]),
+            1,
+            (stack.astype("f4") / 255.0).tobytes(),
+            dtype="f4",
+        )
+        layers.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        layers.repeat_x = layers.repeat_y = True
+        textures = [
+            ("u_textures", layers),
+            ("u_cells_1", self._float_texture(tex.cells_1.a, False, False)),
+            ("u_cells_2", self._float_texture(tex.cells_2.a, False, False)),
+            ("u_noise", self._float_texture(tex.noise.values, False, True)),
+            ("u_grain", self._float_texture(tex.grain.values, False, True)),
+        ]
+        for unit, (name, t) in enumerate(textures, start=3):
+            if name in self.seabed_prog:
+                self.seabed_prog[name] = unit
+            t.use(unit)
+        self._seabed_textures = textures
+
+    def _set_constant_uniforms(self) -> None:
+        w, c = self.water, self.camera
+        for sp in (self.seabed_prog, self.object_prog):
+            sp["u_sun"] = tuple(w.sun_unit)
+            sp["u_ambient"] = w.ambient
+            sp["u_sun_power"] = w.sun
+            sp["u_lamp_power"] = w.lamp_power
+            sp["u_exposure"] = w.exposure
+            sp["u_beta_d"] = w.attenuation
+            sp["u_beta_b"] = w.backscatter
+            sp["u_b_inf"] = w.veiling_light
+        taps = w.blur_weights().astype("f4").tobytes()
+        post_values = {
+            "u_radiance": 1,
+            "u_b_inf": w.veiling_light,
+            "u_intrinsics": (c.fx, c.fy, c.cx, c.cy),
+            "u_vignetting": w.vignetting,
+            "u_read_noise": w.read_noise,
+            "u_shot_noise": w.shot_noise,
+        }
+        for prog in (self.post_prog, self.blur_prog):
+            for name, value in post_values.items():
+                if name in prog:  # the compiler drops uniforms a switched-off stage never reads
+                    prog[name] = value
+            if "u_weights" in prog:
+                prog["u_weights"].write(taps)
+
+    def _visible_tiles(self, T_cam_sps: np.ndarray) -> np.ndarray:
+        """Indices of seabed tiles whose bounding box may intersect the view frustum."""
+        c = self.camera
+        lo, hi = self.tile_boxes[:, 0], self.tile_boxes[:, 1]
+        corners = np.stack(
+            [
+                np.stack(
+                    [
+                        np.where(k & 1, hi[:, 0], lo[:, 0]),
+                        np.where(k & 2, hi[:, 1], lo[:, 1]),
+                        np.where(k & 4, hi[:, 2], lo[:, 2]),
+                    ],
+                    axis=1,
+                )
+                for k in range(8)
+            ],
+            axis=1,
+        )
+        p = corners @ T_cam_sps[:3, :3].T + T_cam_sps[:3, 3]
+        x, y, z = p[..., 0], p[..., 1], p[..., 2]
+        ax0, ax1 = (-0.5 - c.cx) / c.fx, (c.width - 0.5 - c.cx) / c.fx
+        ay0, ay1 = (-0.5 - c.cy) / c.fy, (c.height - 0.5 - c.cy) / c.fy
+        outside = (
+            np.all(z < NEAR, axis=1)
+            | np.all(x < ax0 * z, axis=1)
+            | np.all(x > ax1 * z, axis=1)
+            | np.all(y < ay0 * z, axis=1)
+            | np.all(y > ay1 * z, axis=1)
+        )
+        return np.flatnonzero(~outside)
+
+    def _draw(
+        self, T_sps_view: np.ndarray, T_sps_cam: np.ndarray, camera_index: int, frame_index: int
+    ) -> None:
+        ctx = self.ctx
+        T_view_sps = inv_T(T_sps_view)
+        lamps = lamp_positions(self.water, T_sps_cam).astype("f4").tobytes()
+        for sp in (self.object_prog, self.seabed_prog):
+            sp["u_clip_sps"].write(_mat(self.projection @ T_view_sps))
+            sp["u_cam_sps"].write(_mat(T_view_sps))
+            sp["u_view_centre"] = tuple(T_sps_view[:3, 3])
+            sp["u_lamp_pos"].write(lamps)
+            sp["u_lamp_axis"] = tuple(T_sps_cam[:3, 2])
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
+        tiles = self._visible_tiles(T_view_sps)
+        for unit, (_, t) in enumerate(self._seabed_textures, start=3):
+            t.use(unit)
+        if self.samples:
+            self.depth_prog["u_clip_sps"].write(_mat(self.projection @ T_view_sps))
+            self.seabed_fbo.use()
+            self.seabed_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self._draw_tiles(self.seabed_vao, tiles)
+            self.scene_fbo.use()
+            self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self.scene_fbo.color_mask = (False, False, False, False)
+            self._draw_tiles(self.seabed_depth_vao, tiles)
+            self.scene_fbo.color_mask = (True, True, True, True)
+            self.object_vao.render(moderngl.TRIANGLES)
+            ctx.disable(moderngl.DEPTH_TEST)
+            self.resolve_fbo.use()
+            self.samples_tex.use(1)
+            self.seabed_tex.use(2)
+            self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+        else:
+            self.scene_fbo.use()
+            self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self.object_vao.render(moderngl.TRIANGLES)  # objects first: early z spares the seabed
+            self._draw_tiles(self.seabed_vao, tiles)
+            ctx.disable(moderngl.DEPTH_TEST)
+        source = self.radiance_tex
+        if self.water.blur_sigma_px > 0:
+            self.blur_fbo.use()
+            self.radiance_tex.use(1)
+            self.blur_vao.render(moderngl.TRIANGLES, vertices=3)
+            source = self.blurred_tex
+        self.post_fbo.use()
+        source.use(1)
+        if "u_noise_salt" in self.post_prog:
+            self.post_prog["u_noise_salt"] = noise_salt(self.seed, frame_index, camera_index)
+        self.post_vao.render(moderngl.TRIANGLES, vertices=3)
+
+    def _draw_tiles(self, vao: moderngl.VertexArray, tiles: np.ndarray) -> None:
+        for k in tiles:
+            vao.render(moderngl.TRIANGLES, vertices=int(self.tile_count[k]), first=int(self.tile_first[k]))
+
+    def _read_colour(self) -> np.ndarray:
+        c = self.camera
+        data = self.post_fbo.read(components=3, alignment=1)
+        return np.frombuffer(data, dtype=np.uint8).reshape(c.height, c.width, 3).copy()
+
+    def render(self, T_sps_cam: np.ndarray, frame_index: int = 0) -> StereoRender:
+        """Render the left and right images and the left z-depth."""
+        T_sps_cam = check_pose(T_sps_cam)
+        c = self.camera
+        with self.ctx:  # make this renderer's context current: several may live in one process
+            self._draw(T_sps_cam, T_sps_cam, 0, frame_index)
+            left = self._read_colour()
+            rgbz = np.frombuffer(self.radiance_tex.read(), dtype=np.float32)
+            z = rgbz.reshape(c.height, c.width, 4)[..., 3]
+            depth = np.where(z > 0, z, np.inf).astype(np.float32)
+            self._draw(right_camera_pose(T_sps_cam, c), T_sps_cam, 1, frame_index)
+            right = self._read_colour()
+        return StereoRender(left, right, depth)
+
+    def close(self) -> None:
+        """Release the GL context and everything on it."""
+        self.ctx.release()

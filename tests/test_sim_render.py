@@ -1,0 +1,245 @@
+"""Rendering: the interface, GL vs ray-cast agreement, corners from the pixels, texture matching."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from vcrn.camera import StereoCamera
+from vcrn.errors import InputError
+from vcrn.geometry import inv_T, make_T, transform_points
+from vcrn.sim.render import make_renderer, right_camera_pose
+from vcrn.sim.scene import build_scene
+
+DOWN = np.diag([1.0, -1.0, -1.0])  # camera looking straight down, image x along SPS +x
+CAMERA = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
+
+
+def Rz(deg: float) -> np.ndarray:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def looking_down(scene, x: float, y: float, yaw: float, altitude: float) -> np.ndarray:
+    """``T_sps_cam`` at ``altitude`` above what lies beneath (x, y), heading ``yaw``."""
+    z = scene.surface_height(np.array([x]), np.array([y]))[0] + altitude
+    return make_T(Rz(yaw) @ DOWN, (x, y, z))
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return build_scene(0)
+
+
+@pytest.fixture(scope="module")
+def gl_none(scene):
+    r = make_renderer(scene, CAMERA, water="none", backend="gl")
+    yield r
+    r.close()
+
+
+def test_render_output_contract(scene, gl_none):
+    T = looking_down(scene, 20.0, 10.0, 0.0, 4.0)
+    out = gl_none.render(T)
+    for img in (out.left, out.right):
+        assert img.shape == (900, 1200, 3) and img.dtype == np.uint8
+        assert 40 < img.mean() < 220 and img.std() > 10
+    assert out.depth.shape == (900, 1200) and out.depth.dtype == np.float32
+    # the principal ray hits the seabed straight below: its z-depth is the altitude
+    c = gl_none.render(T).depth[450, 600]  # cy = 449.5: the ray between rows 449 and 450
+    assert c == pytest.approx(4.0, abs=0.02)
+    assert np.all(np.isfinite(out.depth)) and out.depth.min() > 3.0
+    # the right camera sits at +baseline along x: a seabed point shifts left by bf / z
+    gl = cv2.cvtColor(out.left, cv2.COLOR_RGB2GRAY)
+    gr = cv2.cvtColor(out.right, cv2.COLOR_RGB2GRAY)
+    patch = gl[400:500, 550:650]
+    score = cv2.matchTemplate(gr[400:500, 450:650], patch, cv2.TM_CCOEFF_NORMED)
+    shift = 100 - np.unravel_index(np.argmax(score), score.shape)[1]
+    assert shift == pytest.approx(CAMERA.bf / 4.0, abs=1.5)
+
+
+def test_bad_arguments_are_refused(scene):
+    with pytest.raises(InputError, match="water"):
+        make_renderer(scene, CAMERA, water="murky")
+    with pytest.raises(InputError, match="backend"):
+        make_renderer(scene, CAMERA, backend="vulkan")
+
+
+def test_bad_pose_is_refused(gl_none):
+    with pytest.raises(ValueError):
+        gl_none.render(np.eye(3))
+    with pytest.raises(ValueError):
+        gl_none.render(np.diag([2.0, 1.0, 1.0, 1.0]))
+
+
+def test_deterministic_and_noise_seeded_by_seed_and_frame(scene):
+    T = looking_down(scene, -20.0, 15.0, 30.0, 4.0)
+    small = StereoCamera.from_fov(400, 300, 70.0, 0.25)
+    r = make_renderer(scene, small, water="coastal", seed=5, backend="gl")
+    a, b, c = r.render(T, 7), r.render(T, 7), r.render(T, 8)
+    r.close()
+    r = make_renderer(scene, small, water="coastal", seed=6, backend="gl")
+    d = r.render(T, 7)
+    r.close()
+    assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+    for other in (c, d):
+        diff = np.abs(a.left.astype(int) - other.left.astype(int))
+        assert 0.3 < diff.mean() < 8.0  # only the sensor noise differs
+        assert np.array_equal(a.depth, other.depth)
+
+
+def _compare(scene, camera, water, poses):
+    gl = make_renderer(scene, camera, water=water, backend="gl", antialias=False)
+    rc = make_renderer(scene, camera, water=water, backend="raycast")
+    try:
+        for k, T in enumerate(poses):
+            a, b = gl.render(T, k), rc.render(T, k)
+            dz = np.abs(a.depth.astype(float) - b.depth.astype(float))
+            assert np.array_equal(np.isfinite(a.depth), np.isfinite(b.depth))
+            dz = dz[np.isfinite(dz)]
+            assert np.median(dz) <= 0.001
+            assert np.percentile(dz, 99) <= 0.05
+            for x, y in ((a.left, b.left), (a.right, b.right)):
+                assert np.abs(x.astype(int) - y.astype(int)).mean() <= 2.0
+    finally:
+        gl.close()
+        rc.close()
+
+
+def test_gl_and_raycast_agree_without_water(scene):
+    camera = StereoCamera.from_fov(600, 450, 70.0, 0.25)
+    poses = [looking_down(scene, 0.4, 0.8, 20.0, 4.0), looking_down(scene, -30.0, 12.0, 200.0, 3.0)]
+    _compare(scene, camera, "none", poses)
+
+
+def test_gl_and_raycast_agree_in_turbid_water(scene):
+    camera = StereoCamera.from_fov(320, 240, 70.0, 0.25)
+    _compare(scene, camera, "turbid", [looking_down(scene, 6.0, 2.0, -60.0, 4.5)])
+
+
+def test_auto_falls_back_to_raycast_with_a_notice(scene, monkeypatch, capsys):
+    import vcrn.sim.render_gl as render_gl
+
+    def no_context(*args, **kwargs):
+        raise RuntimeError("no EGL display")
+
+    monkeypatch.setattr(render_gl, "GLRenderer", no_context)
+    camera = StereoCamera.from_fov(64, 48, 70.0, 0.25)
+    r = make_renderer(scene, camera, water="none", backend="auto")
+    out = r.render(looking_down(scene, 10.0, 10.0, 0.0, 4.0))
+    assert out.left.shape == (48, 64, 3)
+    err = capsys.readouterr().err
+    assert "ray casting" in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(RuntimeError):
+        make_renderer(scene, camera, water="none", backend="gl")
+
+
+def _harris_subpix(grey: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Harris peak within +-1 px of each projection, refined by cornerSubPix in a 5x5 window."""
+    response = cv2.cornerHarris(grey, 2, 3, 0.04)
+    start = []
+    for u, v in uv:
+        iu, iv = int(round(u)), int(round(v))
+        patch = response[iv - 1 : iv + 2, iu - 1 : iu + 2]
+        j, i = np.unravel_index(np.argmax(patch), patch.shape)
+        start.append((iu - 1 + i, iv - 1 + j))
+    pts = np.array(start, np.float32).reshape(-1, 1, 2)
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 40, 0.001)
+    cv2.cornerSubPix(grey, pts, (2, 2), (-1, -1), criteria)
+    return pts.reshape(-1, 2)
+
+
+def _unoccluded(depth: np.ndarray, uv: np.ndarray, z: np.ndarray, radius: int = 6) -> np.ndarray:
+    """In the image, away from its border, and nothing nearer than the point around it."""
+    h, w = depth.shape
+    ok = np.zeros(len(uv), bool)
+    for k, ((u, v), zk) in enumerate(zip(uv, z, strict=True)):
+        iu, iv = int(round(u)), int(round(v))
+        if radius + 2 <= iu < w - radius - 2 and radius + 2 <= iv < h - radius - 2:
+            window = depth[iv - radius : iv + radius + 1, iu - radius : iu + radius + 1]
+            ok[k] = window.min() >= zk - 0.02
+    return ok
+
+
+def test_object_corners_are_found_in_the_pixels(scene, gl_none):
+    """Harris corners at the projected feature points give the points back (water none)."""
+    disparity_err, point_err, frames = [], [], 0
+    for o in scene.sps_model.objects:
+        poses = ((0.3, -0.2, 10, 3.0), (-0.4, 0.3, 75, 3.6), (0.2, 0.5, -40, 2.8), (-0.5, -0.4, 140, 3.3))
+        for k, (dx, dy, yaw, alt) in enumerate(poses):
+            c = (
+                transform_points(o.T, np.array([[3.0 + 3 * k, 0.0, 0.0]]))[0]
+                if o.id == "spool"
+                else o.T[:3, 3]
+            )
+            top = o.T[2, 3] + o.bbox_max[2]  # the camera flies `alt` above the object's top
+            T = make_T(Rz(yaw) @ DOWN, (c[0] + dx, c[1] + dy, top + alt))
+            T_right = right_camera_pose(T, CAMERA)
+            out = gl_none.render(T)
+            depth_right = gl_none.render(T_right).depth
+            p_sps = transform_points(o.T, o.points)
+            p_left = transform_points(inv_T(T), p_sps)
+            p_right = transform_points(inv_T(T_right), p_sps)
+            uv_l, uv_r = CAMERA.project(p_left), CAMERA.project(p_right)
+            seen = _unoccluded(out.depth, uv_l, p_left[:, 2]) & _unoccluded(depth_right, uv_r, p_right[:, 2])
+            seen &= (p_left[:, 2] >= 3.0) & (p_left[:, 2] <= 5.0)
+            if not seen.any():
+                continue
+            frames += 1
+            det_l = _harris_subpix(cv2.cvtColor(out.left, cv2.COLOR_RGB2GRAY).astype(np.float32), uv_l[seen])
+            det_r = _harris_subpix(cv2.cvtColor(out.right, cv2.COLOR_RGB2GRAY).astype(np.float32), uv_r[seen])
+            d = det_l[:, 0] - det_r[:, 0]
+            disparity_err.append(d - (uv_l[seen, 0] - uv_r[seen, 0]))
+            point_err.append(np.linalg.norm(CAMERA.triangulate(det_l, d) - p_left[seen], axis=1))
+    disparity_err = np.abs(np.concatenate(disparity_err))
+    point_err = np.concatenate(point_err)
+    print(
+        f"{frames} frames, {len(point_err)} corners: disparity error median "
+        f"{np.median(disparity_err):.3f} max {disparity_err.max():.3f} px, 3D error median "
+        f"{100 * np.median(point_err):.2f} max {100 * point_err.max():.2f} cm"
+    )
+    assert frames >= 10 and len(point_err) >= 60
+    assert np.median(disparity_err) <= 0.3 and disparity_err.max() <= 1.0
+    assert np.median(point_err) <= 0.025 and point_err.max() <= 0.08
+
+
+def test_seafloor_texture_matches_only_nearby_views(scene):
+    """ORB-2000 + ratio test + RANSAC homography: < 12 inliers 20 m apart, >= 200 at 0.5 m."""
+    r = make_renderer(scene, CAMERA, water="none", backend="gl", antialias=False)
+    orb = cv2.ORB_create(2000)
+    matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+    rng = np.random.default_rng(1)
+
+    def features(x, y, yaw):
+        img = r.render(looking_down(scene, x, y, yaw, 4.0)).left
+        return orb.detectAndCompute(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), None)
+
+    def inliers(a, b):
+        good = [
+            m[0]
+            for m in matcher.knnMatch(a[1], b[1], k=2)
+            if len(m) == 2 and m[0].distance < 0.8 * m[1].distance
+        ]
+        if len(good) < 4:
+            return 0
+        pa = np.float32([a[0][g.queryIdx].pt for g in good])
+        pb = np.float32([b[0][g.trainIdx].pt for g in good])
+        _, mask = cv2.findHomography(pa, pb, cv2.RANSAC, 3.0)
+        return 0 if mask is None else int(mask.sum())
+
+    places = []
+    while len(places) < 8:
+        p = rng.uniform([-45.0, -26.0], [45.0, 26.0])
+        if np.hypot(*(p - [4.0, -2.0])) > 14 and all(np.hypot(*(p - q)) >= 20 for q in places):
+            places.append(p)
+    views = [features(x, y, rng.uniform(0, 360)) for x, y in places]
+    far = [inliers(views[i], views[j]) for i in range(8) for j in range(i + 1, 8)][:20]
+    near = []
+    for x, y in places[:4]:
+        yaw = rng.uniform(0, 360)
+        step = 0.5 * np.array([np.cos(np.radians(yaw)), np.sin(np.radians(yaw))])
+        near.append(inliers(features(x, y, yaw), features(x + step[0], y + step[1], yaw + 5)))
+    r.close()
+    assert len(far) == 20 and max(far) < 12
+    assert min(near) >= 200
