@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 
 @dataclass(frozen=True)
@@ -72,3 +73,30 @@ class StereoCamera:
     def depth_sigma(self, z: np.ndarray, sigma_disparity: float = 0.3) -> np.ndarray:
         """Standard deviation of stereo depth: ``z^2 sigma_d / (f B)``."""
         return np.asarray(z, dtype=float) ** 2 * sigma_disparity / self.bf
+
+
+def ground_footprint(points_w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The patch of ground a frame saw: its 3D points (N, 3) in a world frame, projected on the
+    plane fitted to them, and their convex hull there.
+
+    Returns ``(T_w_plane, footprint_xy)``: the plane frame's pose (z = plane normal) and the hull's
+    vertices (M, 2) in plane x-y; None with fewer than 3 points or no area. Works for a
+    down-looking AUV camera and a forward-looking one alike.
+    """
+    p = np.asarray(points_w, dtype=float)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) < 3:
+        return None
+    centre = np.median(p, axis=0)
+    _, _, Vt = np.linalg.svd(p - centre, full_matrices=False)
+    R = Vt.T.copy()
+    if np.linalg.det(R) < 0:
+        R[:, 2] = -R[:, 2]
+    xy = (p - centre) @ R[:, :2]
+    hull = shapely.MultiPoint(xy).convex_hull
+    if hull.geom_type != "Polygon" or hull.area <= 0:
+        return None
+    T_w_plane = np.eye(4)
+    T_w_plane[:3, :3] = R
+    T_w_plane[:3, 3] = centre
+    return T_w_plane, np.asarray(hull.exterior.coords)[:-1]

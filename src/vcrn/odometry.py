@@ -43,6 +43,7 @@ class OdometryConfig:
     min_inliers: int = 20
     search_radius_px: float = 15.0
     lost_search_fraction: float = 0.2
+    rematch_fraction: float = 0.5
     max_hamming: int = 64
     match_ratio: float = 0.9
     ransac_reprojection_px: float = 2.0
@@ -137,6 +138,7 @@ class StereoOdometry:
         self.velocity: np.ndarray | None = None
         self.count = 0
         self.prev_left: np.ndarray | None = None
+        self.last_inliers = 0
 
     def process(self, index: int, timestamp: float, left: np.ndarray, right: np.ndarray) -> OdometryStep:
         """Estimate the pose of one stereo pair."""
@@ -179,8 +181,13 @@ class StereoOdometry:
             c.search_radius_px if self.velocity is not None else c.lost_search_fraction * self.camera.width
         )
         lm, ft = self._match(feats, T_w_pred, radius)
-        if len(lm) < 2 * c.min_inliers and radius < c.lost_search_fraction * self.camera.width:
-            lm, ft = self._match(feats, T_w_pred, c.lost_search_fraction * self.camera.width)
+        # a turn that speeds up or slows down defeats the constant-velocity prediction: far fewer
+        # matches than last time means searching again, wide
+        expected = max(2 * c.min_inliers, c.rematch_fraction * self.last_inliers)
+        if len(lm) < expected and radius < c.lost_search_fraction * self.camera.width:
+            wide = self._match(feats, T_w_pred, c.lost_search_fraction * self.camera.width)
+            if len(wide[0]) > len(lm):
+                lm, ft = wide
         matches = len(lm)
         fallback = T_w_pred
         if matches < c.min_inliers:
@@ -193,6 +200,7 @@ class StereoOdometry:
         if inl.sum() < c.min_inliers:
             return fallback, "failed", matches, lm[:0], ft[:0], f"only {int(inl.sum())} inliers"
         self.map.update(lm[inl], p_post[inl], cov_post[inl], feats.descriptors[ft[inl]], uv[inl], self.count)
+        self.last_inliers = int(inl.sum())
         return inv_T(T_cam_w), "ok", matches, lm[inl], ft[inl], ""
 
     def _match(self, feats: StereoFeatures, T_w_pred: np.ndarray, radius: float):

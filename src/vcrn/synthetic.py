@@ -38,6 +38,19 @@ class WarpedTextureConfig:
     seed: int = 0
 
 
+def _default_path(c: WarpedTextureConfig) -> np.ndarray:
+    """A gently weaving, heaving and yawing path along x at the configured speed and altitude."""
+    rng = np.random.default_rng(c.seed)
+    t = np.arange(c.frames) / c.rate_hz
+    y = 0.3 * np.sin(0.4 * t) + 0.01 * rng.standard_normal(c.frames).cumsum()
+    z = c.altitude + 0.1 * np.sin(0.7 * t)
+    poses = []
+    for k in range(c.frames):
+        wobble = exp_so3([0.02 * np.sin(1.3 * t[k]), 0.02 * np.cos(1.1 * t[k]), 0.15 * np.sin(0.3 * t[k])])
+        poses.append(make_T(wobble @ np.diag([1.0, -1.0, -1.0]), [c.speed * t[k], y[k], z[k]]))
+    return np.stack(poses)
+
+
 def _mosaic(seed: int, size_px: int) -> np.ndarray:
     """An aperiodic grayscale texture: gravel tiles at random rotation, flip and contrast."""
     rng = np.random.default_rng(seed)
@@ -64,25 +77,21 @@ def _mosaic(seed: int, size_px: int) -> np.ndarray:
 class WarpedTextureSequence(StereoDataset):
     """Stereo frames rendered on demand over a textured plane at z = 0 (world z up)."""
 
-    def __init__(self, config: WarpedTextureConfig | None = None) -> None:
+    def __init__(self, config: WarpedTextureConfig | None = None, poses: np.ndarray | None = None) -> None:
+        """``poses`` (N, 4, 4) ``T_world_cam`` replaces the built-in path (then ``frames`` = N)."""
         self.config = c = config or WarpedTextureConfig()
         self.path = Path("<warped-texture>")
         self.camera = StereoCamera.from_fov(c.width, c.height, c.hfov_deg, c.baseline)
-        rng = np.random.default_rng(c.seed)
-        t = np.arange(c.frames) / c.rate_hz
-        x = c.speed * t
-        y = 0.3 * np.sin(0.4 * t) + 0.01 * rng.standard_normal(c.frames).cumsum()
-        z = c.altitude + 0.1 * np.sin(0.7 * t)
-        yaw = 0.15 * np.sin(0.3 * t)
-        poses = []
-        for k in range(c.frames):
-            R_down = np.diag([1.0, -1.0, -1.0])
-            wobble = exp_so3([0.02 * np.sin(1.3 * t[k]), 0.02 * np.cos(1.1 * t[k]), yaw[k]])
-            poses.append(make_T(wobble @ R_down, [x[k], y[k], z[k]]))
+        if poses is None:
+            poses = _default_path(c)
+        t = np.arange(len(poses)) / c.rate_hz
         self.timestamps = t
-        self.ground_truth = Trajectory(t, np.stack(poses))
-        span = c.speed * t[-1] + 2 * c.altitude * np.tan(np.radians(c.hfov_deg)) + 2.0
-        self._origin = np.array([-c.altitude * 1.5 - 1.0, -span / 2])
+        self.ground_truth = Trajectory(t, np.asarray(poses, dtype=float))
+        # the texture covers every camera position plus the widest footprint
+        xy = self.ground_truth.positions[:, :2]
+        margin = 2 * self.ground_truth.positions[:, 2].max() * np.tan(np.radians(c.hfov_deg)) + 1.0
+        self._origin = xy.min(axis=0) - margin
+        span = float((xy.max(axis=0) - xy.min(axis=0)).max() + 2 * margin)
         self._texture = _mosaic(c.seed, int(span / TEXTURE_M_PER_PX))
 
     def _view(self, T_world_cam: np.ndarray) -> np.ndarray:
@@ -90,9 +99,7 @@ class WarpedTextureSequence(StereoDataset):
         T_cam_world = inv_T(T_world_cam)
         # texture pixel (i, j) -> world (x, y, 0) -> camera -> image
         s = TEXTURE_M_PER_PX
-        tex_to_world = np.array(
-            [[s, 0, self._origin[0]], [0, s, self._origin[1]], [0, 0, 0], [0, 0, 1.0]]
-        )
+        tex_to_world = np.array([[s, 0, self._origin[0]], [0, s, self._origin[1]], [0, 0, 0], [0, 0, 1.0]])
         H = self.camera.K @ T_cam_world[:3, :] @ tex_to_world
         return cv2.warpPerspective(
             self._texture, H, (self.camera.width, self.camera.height), flags=cv2.INTER_LINEAR
@@ -118,8 +125,7 @@ def write_kitti_folder(sequence: StereoDataset, out: str | Path) -> Path:
     P1[0, 3] = -cam.fx * cam.baseline
     (out / "calib.txt").write_text(
         "".join(
-            f"P{i}: " + " ".join(f"{v:.12e}" for v in P.reshape(-1)) + "\n"
-            for i, P in enumerate((P0, P1))
+            f"P{i}: " + " ".join(f"{v:.12e}" for v in P.reshape(-1)) + "\n" for i, P in enumerate((P0, P1))
         )
     )
     (out / "times.txt").write_text("".join(f"{t:.6f}\n" for t in sequence.timestamps))

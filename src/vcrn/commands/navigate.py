@@ -1,0 +1,107 @@
+"""``vcrn survey`` and ``vcrn inspect``: navigate a run with the reference network."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from vcrn.commands.odometry import console, progress_bar
+from vcrn.datasets import open_dataset
+from vcrn.experiment import run_experiment
+from vcrn.runs import run_mission
+
+Mission = Annotated[Path, typer.Argument(help="Mission folder (ASL/EuRoC or KITTI).")]
+Network = Annotated[Path, typer.Option("--network", help="Reference network file (SQLite).")]
+Sps = Annotated[Path | None, typer.Option("--sps", help="SPS model file (sps.yaml).")]
+Out = Annotated[Path, typer.Option("--out", help="Result folder.")]
+Step = Annotated[int, typer.Option("--step", min=1, help="One position every N frames.")]
+Overwrite = Annotated[bool, typer.Option("--overwrite", help="Replace a non-empty result folder.")]
+
+
+def _run(
+    mission: Path, network: Path, sps: Path | None, out: Path, kind: str, step: int, overwrite: bool
+) -> None:
+    total = len(range(0, len(open_dataset(mission)), step))
+    with progress_bar() as bar:
+        task = bar.add_task(f"{kind} {mission.name}", total=total)
+        summary = run_mission(
+            mission, network, sps, out, kind, step, overwrite, on_position=lambda _: bar.advance(task)
+        )
+    table = Table(title=f"{kind} {mission.name} -> {out}")
+    table.add_column("reference")
+    table.add_column("accepted", justify="right")
+    table.add_column("rejected", justify="right")
+    for name, counts in summary["references"].items():
+        table.add_row(name, str(counts["accepted"]), str(counts["rejected"]))
+    console.print(table)
+    print(
+        f"positions {summary['positions']}, distance {summary['distance_m']:.2f} m, linked: "
+        f"{summary['linked']}, in WCS1 {summary['positions_in_wcs1']}, in SPS {summary['positions_in_sps']}, "
+        f"VO median {summary['vo_ms_median']:.1f} ms, "
+        f"reference median {summary['reference_ms_median'] or 0:.1f} ms"
+    )
+
+
+def survey_command(
+    mission: Mission,
+    network: Network,
+    out: Out,
+    sps: Sps = None,
+    step: Step = 1,
+    overwrite: Overwrite = False,
+) -> None:
+    """Survey run: VO from the start, PR1s on the initial segment, PR2s where objects are recognised."""
+    _run(mission, network, sps, out, "survey", step, overwrite)
+
+
+def inspect_command(
+    mission: Mission,
+    network: Network,
+    out: Out,
+    sps: Sps = None,
+    step: Step = 1,
+    overwrite: Overwrite = False,
+) -> None:
+    """Inspection run: link to the survey frame, reference PR1/PR2s, grow the network."""
+    _run(mission, network, sps, out, "inspection", step, overwrite)
+
+
+def experiment_command(
+    sim: Annotated[Path, typer.Argument(help="Simulator output folder (vcrn simulate --out).")],
+    out: Out,
+    runs: Annotated[str, typer.Option("--runs", help="Working runs, comma-separated.")] = "near,far",
+    overwrite: Overwrite = False,
+) -> None:
+    """The paper's experiment on a simulated site: survey, working runs, errors against ground truth."""
+    names = tuple(r for r in runs.split(",") if r)
+    total = sum(len(open_dataset(sim / n)) for n in ("survey", *names))
+    with progress_bar() as bar:
+        task = bar.add_task("experiment", total=total)
+        results = run_experiment(
+            sim, out, names, on_position=lambda _: bar.advance(task), overwrite=overwrite
+        )
+    for name, ev in results.items():
+        net, vo, n = ev.rms_after_first_reference()
+        table = Table(
+            title=f"{name}: RMS after the first reference over {n} positions: network "
+            f"{100 * net:.1f} cm, plain VO {100 * vo:.1f} cm (ratio {net / vo:.2f})"
+        )
+        for col in ("position", "reference", "plain VO (cm)", "before (cm)", "after (cm)"):
+            table.add_column(col, justify="right")
+        for r in ev.references:
+            table.add_row(str(r.position), r.kind, *(_cm(v) for v in (r.vo_error_m, r.before_m, r.after_m)))
+        console.print(table)
+    print(f"evaluation -> {out / 'evaluation.json'}")
+
+
+def _cm(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f}"
+
+
+def register(app: typer.Typer) -> None:
+    app.command("survey")(survey_command)
+    app.command("inspect")(inspect_command)
+    app.command("experiment")(experiment_command)

@@ -1,0 +1,379 @@
+"""The trajectory calculation of the paper's sections 3.2-3.4 (Figure 5), position by position.
+
+A survey run defines WCS1 (its first camera pose), forms type-1 reference points (PR1) on its
+initial, accurate segment and type-2 points (PR2) wherever an SPS object is recognised. An
+inspection run has its own frame WCS2; it is linked to WCS1 by matching its start stereo pair to
+the survey's (eq. 1) when coarse navigation says it starts near it, else at the first PR1 it can
+reference (eq. 2, 8). A PR1 reference replaces the accumulated VO chain (3.2); a PR2 reference or
+a direct recognition carries the estimate into the object and SPS frames (eq. 3-5, 14), and
+``T_sps_w1`` fitted from positions known in both frames (eq. 15) gives SPS coordinates afterwards
+(eq. 16, approach 1) unless the last object reference predicts a smaller error (eq. 17,
+approach 2). Every estimate carries a predicted standard deviation: the reference's own plus a
+drift rate times the distance flown since.
+
+Nothing here reads ground truth. This is the only module that knows the paper's segment logic.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from vcrn.camera import StereoCamera, ground_footprint
+from vcrn.datasets.base import StereoFrame
+from vcrn.datasets.nav import NavFixes
+from vcrn.frontend import StereoFeatures
+from vcrn.geometry import average_transforms, inv_T, transform_points
+from vcrn.network.points import FilmingParameters, FrameFeatures, ReferencePoint, Run
+from vcrn.network.store import NetworkStore
+from vcrn.odometry import OdometryConfig, StereoOdometry
+from vcrn.recognition import recognize
+from vcrn.registration import register
+from vcrn.sps import SpsModel
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    """Parameters of the survey and inspection logic (tuned on simulated runs)."""
+
+    odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    drift_per_m: float = 0.01  # predicted sigma growth per metre flown since the last reference
+    reference_sigma_m: float = 0.01  # sigma a registration adds to its reference point's
+    survey_pr1_distance_m: float = 12.0  # the survey forms PR1s on its first metres only
+    pr1_spacing_m: float = 1.0  # footprints overlapping along the path
+    inspection_pr1_max_sigma_m: float = 0.04  # later runs add PR1s where they are this accurate
+    reference_every: int = 1  # positions between referencing attempts
+    recognition_every: int = 3  # positions between direct recognition attempts
+    neighbourhood_m: float = 1.5  # half-size of the search box, grown by 3 sigma
+    near_start_m: float = 3.0  # coarse-navigation distance that counts as a near start
+    min_footprint_overlap: float = 0.3
+    max_candidates: int = 3
+    own_point_min_age: int = 30  # positions before a run may reference its own new points
+    sps_fit_min_positions: int = 5
+
+
+@dataclass
+class PositionEstimate:
+    """One position: its pose in WCS2 and, once known, in WCS1 and the SPS frame."""
+
+    index: int
+    timestamp: float
+    T_w2_cam: np.ndarray
+    T_w1_cam: np.ndarray | None
+    T_sps_cam: np.ndarray | None
+    sigma_w1_m: float | None
+    sigma_sps_m: float | None
+    vo_status: str
+    vo_ms: float
+
+
+@dataclass
+class Anchor:
+    """Where the current chain starts: a pose known at position ``index`` with its sigma."""
+
+    index: int
+    T: np.ndarray  # the pose at ``index`` in the target frame (WCS1 or SPS)
+    T_w2_cam: np.ndarray  # the VO pose at ``index``, to chain the motion since
+    sigma_m: float
+    distance_m: float  # distance flown at ``index``
+
+    def pose(self, T_w2_cam: np.ndarray) -> np.ndarray:
+        """The current pose in the target frame: anchor pose times the VO motion since."""
+        return self.T @ inv_T(self.T_w2_cam) @ T_w2_cam
+
+
+class Navigator:
+    """Runs one survey or inspection run against a network store."""
+
+    def __init__(
+        self,
+        store: NetworkStore,
+        camera: StereoCamera,
+        sps_model: SpsModel | None,
+        run_name: str,
+        kind: str,
+        nav: NavFixes | None = None,
+        config: NavigatorConfig | None = None,
+    ) -> None:
+        self.store = store
+        self.camera = camera
+        self.sps = sps_model
+        self.kind = kind
+        self.nav = nav
+        self.config = c = config or NavigatorConfig()
+        self.vo = StereoOdometry(camera, c.odometry)
+        self.run = store.get_run(store.add_run(Run(run_name, kind)))
+        self.events: list[dict] = []
+        self.estimates: list[PositionEstimate] = []
+        self.distance = 0.0
+        self.w1: Anchor | None = Anchor(0, np.eye(4), np.eye(4), 0.0, 0.0) if kind == "survey" else None
+        self.sps_anchor: Anchor | None = None
+        self.sps_pairs: list[tuple[np.ndarray, np.ndarray]] = []
+        self.T_sps_w1: np.ndarray | None = None
+        self.last_pr1_position: np.ndarray | None = None
+        self.survey_start: ReferencePoint | None = None if kind == "survey" else self._survey_start()
+
+    # ----------------------------------------------------------------- per position
+    def process(self, frame: StereoFrame) -> PositionEstimate:
+        """Figure 5 for one position: VO, then referencing, recognition and point formation."""
+        step = self.vo.process(frame.index, frame.timestamp, frame.left, frame.right)
+        if self.estimates:
+            self.distance += float(np.linalg.norm(step.T_prev_cur[:3, 3]))
+        k = len(self.estimates)
+        T_w2 = step.T_w_cam
+        features = _frame_features(step.features)
+        rough = self._rough(frame.timestamp)
+        if self.kind == "inspection":
+            if k == 0:
+                self._start_link(k, frame, T_w2, features, rough)
+            elif k % self.config.reference_every == 0:
+                self._reference(k, frame, T_w2, features, rough)
+        if k % self.config.recognition_every == 0 and self.sps is not None:
+            self._recognise(k, frame, T_w2, features, rough)
+        self._form_pr1(k, frame, T_w2, features, rough)
+        estimate = self._estimate(k, frame, T_w2, step.status, step.time_ms)
+        self.estimates.append(estimate)
+        return estimate
+
+    def _estimate(self, k, frame, T_w2, status, ms) -> PositionEstimate:
+        T_w1, sigma_w1 = self._w1_pose(T_w2)
+        T_sps, sigma_sps = self._sps_pose(T_w2, T_w1, sigma_w1)
+        if T_sps is not None and self.sps_anchor is not None and T_w1 is not None:
+            self.sps_pairs.append((T_w1, self.sps_anchor.pose(T_w2)))
+            if len(self.sps_pairs) >= self.config.sps_fit_min_positions:
+                self.T_sps_w1 = average_transforms([Ts @ inv_T(Tw) for Tw, Ts in self.sps_pairs])
+        return PositionEstimate(k, frame.timestamp, T_w2, T_w1, T_sps, sigma_w1, sigma_sps, status, ms)
+
+    def _sigma(self, anchor: Anchor) -> float:
+        return anchor.sigma_m + self.config.drift_per_m * (self.distance - anchor.distance_m)
+
+    def _w1_pose(self, T_w2: np.ndarray) -> tuple[np.ndarray | None, float | None]:
+        if self.w1 is None:
+            return None, None
+        return self.w1.pose(T_w2), self._sigma(self.w1)
+
+    def _sps_pose(self, T_w2, T_w1, sigma_w1) -> tuple[np.ndarray | None, float | None]:
+        """Approach 2 (last object reference + VO) or approach 1 (``T_sps_w1``), whichever has the
+        smaller predicted error."""
+        options = []
+        if self.sps_anchor is not None:
+            options.append((self._sigma(self.sps_anchor), self.sps_anchor.pose(T_w2)))
+        if self.T_sps_w1 is not None and T_w1 is not None:
+            fit_sigma = self.sps_anchor.sigma_m if self.sps_anchor is not None else 0.0
+            options.append((sigma_w1 + fit_sigma, self.T_sps_w1 @ T_w1))
+        if not options:
+            return None, None
+        sigma, T = min(options, key=lambda o: o[0])
+        return T, sigma
+
+    # ----------------------------------------------------------------- WCS1 link and PR1s
+    def _survey_start(self) -> ReferencePoint | None:
+        survey = [r for r in self.store.runs() if r.kind == "survey"]
+        if not survey:
+            return None
+        ids = self.store.reference_point_ids(run_id=survey[0].id, kind="PR1")
+        return self.store.get_reference_point(ids[0]) if ids else None
+
+    def _start_link(self, k, frame, T_w2, features, rough) -> None:
+        """Eq. 1: a start near the survey start is linked by matching the two start pairs."""
+        pr = self.survey_start
+        if pr is None or features is None:
+            return
+        if rough is not None and pr.rough_position is not None:
+            gap = float(np.linalg.norm(rough[:2] - pr.rough_position[:2]))
+            if gap > self.config.near_start_m:
+                self._event(
+                    k, frame, "start-link", pr, False, f"far start ({gap:.1f} m by coarse navigation)"
+                )
+                return
+        result = register(features, pr.features, self.camera)
+        if result.accepted:
+            T_w1_w2 = pr.T_w1_pr @ result.T_ref_cur @ inv_T(T_w2)
+            self._link(T_w1_w2, "start-pair", k, pr, T_w2, result.sigma_position_m)
+        self._event(k, frame, "start-link", pr, result.accepted, result.reason, result)
+
+    def _link(self, T_w1_w2, method: str, k: int, pr: ReferencePoint, T_w2, sigma_m: float) -> None:
+        self.w1 = Anchor(k, T_w1_w2 @ T_w2, T_w2, pr.sigma_m + sigma_m, self.distance)
+        self.store.update_run_link(self.run.id, T_w1_w2, method, position_index=k, point_id=pr.id)
+
+    def _reference(self, k, frame, T_w2, features, rough) -> None:
+        """Find the points the vehicle may be near, check footprints, register, apply."""
+        if features is None:
+            return
+        for pr in self._candidates(k, T_w2, features, rough):
+            prior = None
+            if self.w1 is not None:
+                prior = inv_T(pr.T_w1_pr) @ self.w1.pose(T_w2)
+            result = register(features, pr.features, self.camera, prior)
+            kind = pr.kind
+            if result.accepted:
+                before = self._w1_pose(T_w2)[0]
+                T_w1_cur = pr.T_w1_pr @ result.T_ref_cur
+                sigma = max(result.sigma_position_m, self.config.reference_sigma_m)
+                if kind == "PR1" or self.w1 is None:
+                    if self.w1 is None:
+                        self._link(T_w1_cur @ inv_T(T_w2), "reference-point", k, pr, T_w2, sigma)
+                    self.w1 = Anchor(k, T_w1_cur, T_w2, pr.sigma_m + sigma, self.distance)
+                if kind == "PR2" and self.sps is not None:
+                    # eq. 3-5: into the object frame with the stored T_obj_pr, then the SPS frame
+                    T_sps_cur = self.sps.get(pr.object_id).T @ pr.T_obj_pr @ result.T_ref_cur
+                    self.sps_anchor = Anchor(k, T_sps_cur, T_w2, 2 * sigma, self.distance)
+                self._event(k, frame, kind, pr, True, result.reason, result, before, T_w1_cur)
+                return
+            self._event(k, frame, kind, pr, False, result.reason, result)
+
+    def _candidates(self, k, T_w2, features, rough) -> list[ReferencePoint]:
+        c = self.config
+        if self.w1 is not None:
+            p = self.w1.pose(T_w2)[:3, 3]
+            half = c.neighbourhood_m + 3 * self._sigma(self.w1)
+            ids = self.store.query_w1_box(
+                p[0] - half, p[0] + half, p[1] - half, p[1] + half, p[2] - half, p[2] + half
+            )
+        elif rough is not None:
+            sigma = (
+                float(self.nav.sigma_xy[self.nav.index_at(self._time(k))]) if self.nav is not None else 1.0
+            )
+            half = c.neighbourhood_m + 3 * sigma
+            ids = self.store.query_rough_box(
+                rough[0] - half, rough[0] + half, rough[1] - half, rough[1] + half
+            )
+        else:
+            ids = self.store.reference_point_ids()
+        points = []
+        for pid in ids:
+            pr = self.store.get_reference_point(pid)
+            if pr.run_id == self.run.id and k - pr.position_index < c.own_point_min_age:
+                continue
+            points.append(pr)
+        if self.w1 is not None:
+            points_w1 = transform_points(self.w1.pose(T_w2), features.points_cam)
+            scored = []
+            for pr in points:
+                # both footprints on the reference point's own ground plane
+                mine = _hull(transform_points(inv_T(pr.filming.T_w1_plane), points_w1)[:, :2])
+                theirs = pr.filming.footprint_polygon()
+                if mine is None:
+                    continue
+                overlap = mine.intersection(theirs).area / max(min(mine.area, theirs.area), 1e-9)
+                if overlap >= c.min_footprint_overlap:
+                    scored.append((-overlap, pr.position_index, pr))
+            points = [pr for *_, pr in sorted(scored, key=lambda s: s[:2])]
+        elif rough is not None:
+            points.sort(
+                key=lambda pr: (
+                    np.inf if pr.rough_position is None else np.linalg.norm(pr.rough_position - rough)
+                )
+            )
+        return points[: c.max_candidates]
+
+    def _form_pr1(self, k, frame, T_w2, features, rough) -> None:
+        """Survey: on the initial segment; later runs: wherever the predicted error is small."""
+        c = self.config
+        if self.w1 is None or features is None:
+            return
+        sigma = self._sigma(self.w1)
+        if self.kind == "survey":
+            if self.distance > c.survey_pr1_distance_m:
+                return
+        elif sigma > c.inspection_pr1_max_sigma_m:
+            return
+        T_w1 = self.w1.pose(T_w2)
+        p = T_w1[:3, 3]
+        if (
+            self.last_pr1_position is not None
+            and np.linalg.norm(p - self.last_pr1_position) < c.pr1_spacing_m
+        ):
+            return
+        if self.kind != "survey":
+            s = c.pr1_spacing_m
+            if self.store.query_w1_box(
+                p[0] - s, p[0] + s, p[1] - s, p[1] + s, p[2] - s, p[2] + s, kind="PR1"
+            ):
+                return
+        point = self._point("PR1", k, frame, T_w1, sigma, features, rough)
+        if point is not None:
+            self.store.add_reference_point(point)
+            self.last_pr1_position = p
+
+    # ----------------------------------------------------------------- objects
+    def _recognise(self, k, frame, T_w2, features, rough) -> None:
+        """Direct recognition (paper position 51): move into the object and SPS frames; store a
+        new PR2 once the run is linked to WCS1."""
+        start = time.perf_counter()
+        result = recognize(frame, self.camera, self.sps)
+        cost = (time.perf_counter() - start) * 1000.0
+        event = {"kind": "recognition", "accepted": bool(result.recognized), "reason": result.reason}
+        if result.recognized:
+            obj = self.sps.get(result.object_id)
+            T_sps_cur = obj.T @ result.T_obj_cam
+            sigma = max(result.sigma_position_m, self.config.reference_sigma_m)
+            self.sps_anchor = Anchor(k, T_sps_cur, T_w2, sigma, self.distance)
+            event.update(id=result.object_id, matched=int(result.matched), T_after=T_sps_cur.tolist())
+            if self.w1 is not None and features is not None:
+                T_w1 = self.w1.pose(T_w2)
+                point = self._point("PR2", k, frame, T_w1, self._sigma(self.w1), features, rough, result)
+                if point is not None:
+                    self.store.add_reference_point(point)
+        self._log(k, frame, event, cost)
+
+    # ----------------------------------------------------------------- helpers
+    def _point(self, kind, k, frame, T_w1, sigma, features, rough, recognition=None) -> ReferencePoint | None:
+        footprint = ground_footprint(transform_points(T_w1, features.points_cam))
+        if footprint is None:
+            return None
+        T_w1_plane, xy = footprint
+        altitude = None
+        if self.nav is not None and (i := self.nav.index_at(frame.timestamp)) is not None:
+            altitude = float(self.nav.altitude[i])
+        filming = FilmingParameters(self.camera, altitude, T_w1_plane, xy)
+        extra = {}
+        if recognition is not None:
+            extra = {"object_id": recognition.object_id, "T_obj_pr": recognition.T_obj_cam}
+        return ReferencePoint(
+            kind, self.run.id, k, frame.timestamp, T_w1, sigma, rough, filming, features, **extra
+        )
+
+    def _rough(self, timestamp: float) -> np.ndarray | None:
+        if self.nav is None:
+            return None
+        i = self.nav.index_at(timestamp)
+        return None if i is None else self.nav.position[i].copy()
+
+    def _time(self, k: int) -> float:
+        return self.estimates[k - 1].timestamp if k and k <= len(self.estimates) else 0.0
+
+    def _event(self, k, frame, kind, pr, accepted, reason, result=None, before=None, after=None) -> None:
+        event = {"kind": kind, "id": pr.id, "accepted": bool(accepted), "reason": reason}
+        if result is not None:
+            event.update(
+                inliers=int(result.inliers),
+                residual=float(result.rms_m),
+                sigma=float(result.sigma_position_m),
+            )
+        if before is not None:
+            event["T_before"] = before.tolist()
+        if after is not None:
+            event["T_after"] = after.tolist()
+        self._log(k, frame, event, result.cost_ms if result is not None else 0.0)
+
+    def _log(self, k, frame, event: dict, cost_ms: float) -> None:
+        self.events.append(
+            {"position": k, "timestamp": frame.timestamp, **event, "cost_ms": round(cost_ms, 3)}
+        )
+
+
+def _frame_features(feats: StereoFeatures) -> FrameFeatures | None:
+    ok = feats.has_depth
+    if ok.sum() < 3:
+        return None
+    return FrameFeatures(feats.keypoints[ok], feats.descriptors[ok], feats.points_cam[ok])
+
+
+def _hull(xy: np.ndarray) -> shapely.Polygon | None:
+    """Convex hull of 2D points, None when it has no area."""
+    hull = shapely.MultiPoint(np.asarray(xy)).convex_hull
+    return hull if hull.geom_type == "Polygon" and hull.area > 0 else None
