@@ -24,9 +24,7 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=10)
     parser.add_argument("--water", default=None)
     parser.add_argument("--no-depth", action="store_true")
-    parser.add_argument(
-        "--keep", type=Path, default=None, help="write here instead of a temp folder"
-    )
+    parser.add_argument("--keep", type=Path, default=None, help="write here instead of a temp folder")
     args = parser.parse_args()
     scenario = load_preset("paper")
     with tempfile.TemporaryDirectory(prefix="vcrn-bench-") as tmp:

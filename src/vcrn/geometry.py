@@ -80,9 +80,7 @@ def umeyama(src: Array, dst: Array, with_scale: bool = False) -> tuple[Array, fl
     src = np.asarray(src, dtype=float)
     dst = np.asarray(dst, dtype=float)
     if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 3:
-        raise ValueError(
-            f"umeyama needs two (N, 3) arrays of equal shape, got {src.shape} and {dst.shape}"
-        )
+        raise ValueError(f"umeyama needs two (N, 3) arrays of equal shape, got {src.shape} and {dst.shape}")
     if len(src) < 3:
         raise ValueError(f"umeyama needs at least 3 point pairs, got {len(src)}")
     mu_s = src.mean(axis=0)
@@ -92,9 +90,7 @@ def umeyama(src: Array, dst: Array, with_scale: bool = False) -> tuple[Array, fl
     cov = xd.T @ xs / len(src)
     U, D, Vt = np.linalg.svd(cov)
     if D[1] < 1e-12 * max(D[0], 1e-300):
-        raise ValueError(
-            "umeyama: points are collinear or coincident, the rotation is undetermined"
-        )
+        raise ValueError("umeyama: points are collinear or coincident, the rotation is undetermined")
     S = np.eye(3)
     if np.linalg.det(U) * np.linalg.det(Vt) < 0:
         S[2, 2] = -1.0

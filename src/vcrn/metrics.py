@@ -15,9 +15,7 @@ from vcrn.geometry import inv_T, umeyama
 from vcrn.trajectory import Trajectory
 
 
-def associate(
-    est: Trajectory, gt: Trajectory, max_dt: float = 0.01
-) -> tuple[Trajectory, Trajectory]:
+def associate(est: Trajectory, gt: Trajectory, max_dt: float = 0.01) -> tuple[Trajectory, Trajectory]:
     """Pairs of poses whose timestamps differ by at most ``max_dt`` seconds (nearest match)."""
     if len(gt) == 0 or len(est) == 0:
         raise ValueError("cannot associate an empty trajectory")
@@ -26,14 +24,10 @@ def associate(
     idx = np.clip(np.searchsorted(ts, est.timestamps), 1, max(len(ts) - 1, 1))
     left = np.maximum(idx - 1, 0)
     right = np.minimum(idx, len(ts) - 1)
-    nearest = np.where(
-        np.abs(ts[left] - est.timestamps) <= np.abs(ts[right] - est.timestamps), left, right
-    )
+    nearest = np.where(np.abs(ts[left] - est.timestamps) <= np.abs(ts[right] - est.timestamps), left, right)
     ok = np.abs(ts[nearest] - est.timestamps) <= max_dt
     if not ok.any():
-        raise ValueError(
-            f"no timestamps of the two trajectories are within {max_dt} s of each other"
-        )
+        raise ValueError(f"no timestamps of the two trajectories are within {max_dt} s of each other")
     g = order[nearest[ok]]
     return (
         Trajectory(est.timestamps[ok], est.poses[ok]),
@@ -41,9 +35,7 @@ def associate(
     )
 
 
-def align(
-    est: Trajectory, gt: Trajectory, with_scale: bool = False
-) -> tuple[Trajectory, np.ndarray, float]:
+def align(est: Trajectory, gt: Trajectory, with_scale: bool = False) -> tuple[Trajectory, np.ndarray, float]:
     """Umeyama-align ``est`` onto ``gt`` (already associated); returns it, ``T_gt_est``, scale."""
     T_gt_est, s = umeyama(est.positions, gt.positions, with_scale=with_scale)
     poses = est.poses.copy()
@@ -78,9 +70,7 @@ class ErrorStats:
         )
 
 
-def ape(
-    est: Trajectory, gt: Trajectory, align_se3: bool = True, with_scale: bool = False
-) -> ErrorStats:
+def ape(est: Trajectory, gt: Trajectory, align_se3: bool = True, with_scale: bool = False) -> ErrorStats:
     """Absolute position error of associated trajectories, optionally after Umeyama alignment."""
     if align_se3:
         est, _, _ = align(est, gt, with_scale=with_scale)

@@ -76,9 +76,7 @@ class SpsObject(BaseModel):
         _finite(P, "feature_points")
         sv = np.linalg.svd(P - P.mean(axis=0), compute_uv=False)
         if sv[1] < 1e-6 * max(sv[0], 1e-12):
-            raise ValueError(
-                "feature points are collinear: the object's pose would be undetermined"
-            )
+            raise ValueError("feature points are collinear: the object's pose would be undetermined")
         return v
 
     @field_validator("bbox_min", "bbox_max")
@@ -113,9 +111,7 @@ class SpsModel(BaseModel):
     @model_validator(mode="after")
     def _check(self) -> SpsModel:
         if self.version != SPS_MODEL_VERSION:
-            raise ValueError(
-                f"unsupported SPS model version {self.version} (expected {SPS_MODEL_VERSION})"
-            )
+            raise ValueError(f"unsupported SPS model version {self.version} (expected {SPS_MODEL_VERSION})")
         if not self.objects:
             raise ValueError("the model has no objects")
         ids = [o.id for o in self.objects]
@@ -129,9 +125,7 @@ class SpsModel(BaseModel):
         for o in self.objects:
             if o.id == object_id:
                 return o
-        raise KeyError(
-            f"unknown SPS object id {object_id!r}; known: {', '.join(o.id for o in self.objects)}"
-        )
+        raise KeyError(f"unknown SPS object id {object_id!r}; known: {', '.join(o.id for o in self.objects)}")
 
     def save(self, path: str | Path) -> None:
         """Write the model as YAML."""

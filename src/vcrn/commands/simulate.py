@@ -27,9 +27,7 @@ def simulate_command(
         WaterPreset | None, typer.Option("--water", help="Water: none, clear, coastal, turbid.")
     ] = None,
     every: Annotated[int, typer.Option("--every", help="Render every N-th frame.")] = 1,
-    seed: Annotated[
-        int | None, typer.Option("--seed", help="Override the scenario's seed.")
-    ] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Override the scenario's seed.")] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a non-empty output folder.")
     ] = False,
@@ -38,9 +36,7 @@ def simulate_command(
     ] = True,
     backend: Annotated[
         Literal["auto", "gl", "raycast"],
-        typer.Option(
-            "--backend", help="Renderer: auto (gl, else raycast), gl (moderngl EGL), raycast."
-        ),
+        typer.Option("--backend", help="Renderer: auto (gl, else raycast), gl (moderngl EGL), raycast."),
     ] = "auto",
 ) -> None:
     """Simulate a survey and working runs over the virtual SPS cluster (stereo + ground truth)."""
@@ -64,9 +60,7 @@ def simulate_command(
         source=source,
     )
     frames = ", ".join(f"{name} {n}" for name, n in summary.frames.items())
-    typer.echo(
-        f"wrote {summary.out} (stereo frames: {frames}); look at {summary.out / 'overview.png'}"
-    )
+    typer.echo(f"wrote {summary.out} (stereo frames: {frames}); look at {summary.out / 'overview.png'}")
 
 
 def register(app: typer.Typer) -> None:

@@ -75,9 +75,7 @@ class FrameFeatures:
 
     def __post_init__(self) -> None:
         if np.asarray(self.descriptors).dtype != np.uint8:
-            raise ValueError(
-                f"descriptors must be uint8 (ORB), got {np.asarray(self.descriptors).dtype}"
-            )
+            raise ValueError(f"descriptors must be uint8 (ORB), got {np.asarray(self.descriptors).dtype}")
         keypoints = _array(self.keypoints, np.float32, 2, "keypoints")
         descriptors = _array(self.descriptors, np.uint8, ORB_DESCRIPTOR_BYTES, "descriptors")
         points_cam = _array(self.points_cam, np.float32, 3, "points_cam")
@@ -114,9 +112,7 @@ class FilmingParameters:
     def __post_init__(self) -> None:
         if not isinstance(self.camera, StereoCamera):
             raise ValueError(f"camera must be a StereoCamera, got {type(self.camera).__name__}")
-        if self.altitude_m is not None and not (
-            np.isfinite(self.altitude_m) and self.altitude_m >= 0
-        ):
+        if self.altitude_m is not None and not (np.isfinite(self.altitude_m) and self.altitude_m >= 0):
             raise ValueError(f"altitude_m must be finite and >= 0, got {self.altitude_m}")
         footprint = _array(self.footprint_xy, np.float64, 2, "footprint_xy")
         if len(footprint) < 3 or not np.all(np.isfinite(footprint)):

@@ -149,9 +149,7 @@ def _decode_array(dtype: str, shape_text: str, data: bytes, name: str) -> np.nda
         raise ValueError(f"array {name!r} is not stored as bytes")
     expected = math.prod(shape) * np.dtype(dtype).itemsize
     if len(data) != expected:
-        raise ValueError(
-            f"array {name!r} holds {len(data)} bytes, its dtype and shape need {expected}"
-        )
+        raise ValueError(f"array {name!r} holds {len(data)} bytes, its dtype and shape need {expected}")
     return np.frombuffer(data, dtype=dtype).reshape(shape)
 
 
@@ -365,10 +363,7 @@ class NetworkStore:
         with self._transaction(f"add run {run.name!r}") as db:
             if db.execute("SELECT 1 FROM runs WHERE name = ?", (run.name,)).fetchone():
                 raise ValueError(f"{self.path}: a run named {run.name!r} exists already")
-            if (
-                run.kind == "survey"
-                and db.execute("SELECT 1 FROM runs WHERE kind = 'survey'").fetchone()
-            ):
+            if run.kind == "survey" and db.execute("SELECT 1 FROM runs WHERE kind = 'survey'").fetchone():
                 raise ValueError(f"{self.path}: the network has its survey run already")
             cursor = db.execute(
                 f"INSERT INTO runs ({_RUN_COLUMNS}) VALUES (NULL, ?, ?, ?, ?, ?, ?)",
@@ -403,9 +398,7 @@ class NetworkStore:
         with self._transaction(f"link run {run_id}") as db:
             if (
                 point_id is not None
-                and not db.execute(
-                    "SELECT 1 FROM reference_points WHERE id = ?", (point_id,)
-                ).fetchone()
+                and not db.execute("SELECT 1 FROM reference_points WHERE id = ?", (point_id,)).fetchone()
             ):
                 raise KeyError(f"{self.path}: no reference point {point_id}")
             db.execute(
@@ -427,9 +420,7 @@ class NetworkStore:
     def runs(self) -> list[Run]:
         """All runs in the order they were added."""
         with self._file_errors("read the runs"):
-            rows = self._connection.execute(
-                f"SELECT {_RUN_COLUMNS} FROM runs ORDER BY id"
-            ).fetchall()
+            rows = self._connection.execute(f"SELECT {_RUN_COLUMNS} FROM runs ORDER BY id").fetchall()
         return [self._run_from_row(row) for row in rows]
 
     def _run_from_row(self, row: tuple) -> Run:
@@ -459,8 +450,7 @@ class NetworkStore:
             if not db.execute("SELECT 1 FROM runs WHERE id = ?", (point.run_id,)).fetchone():
                 raise KeyError(f"{self.path}: no run {point.run_id}")
             point_id = db.execute(
-                f"INSERT INTO reference_points ({_POINT_COLUMNS}, x, y, z) VALUES "
-                f"(NULL{', ?' * 23})",
+                f"INSERT INTO reference_points ({_POINT_COLUMNS}, x, y, z) VALUES (NULL{', ?' * 23})",
                 (
                     point.kind,
                     point.run_id,
@@ -486,13 +476,10 @@ class NetworkStore:
                 ),
             ).lastrowid
             db.executemany(
-                "INSERT INTO point_arrays (point_id, name, dtype, shape, data) "
-                "VALUES (?, ?, ?, ?, ?)",
+                "INSERT INTO point_arrays (point_id, name, dtype, shape, data) VALUES (?, ?, ?, ?, ?)",
                 [(point_id, *row) for row in encoded],
             )
-            db.execute(
-                "INSERT INTO w1_index VALUES (?, ?, ?, ?, ?, ?, ?)", (point_id, x, x, y, y, z, z)
-            )
+            db.execute("INSERT INTO w1_index VALUES (?, ?, ?, ?, ?, ?, ?)", (point_id, x, x, y, y, z, z))
             if point.rough_position is not None:
                 rx, ry, rz = (float(v) for v in point.rough_position)
                 db.execute(
@@ -506,9 +493,7 @@ class NetworkStore:
                 )
         return int(point_id)
 
-    def get_reference_point(
-        self, point_id: int, *, with_stereo_pair: bool = False
-    ) -> ReferencePoint:
+    def get_reference_point(self, point_id: int, *, with_stereo_pair: bool = False) -> ReferencePoint:
         """The point with this id; ``KeyError`` if there is none.
 
         Its stereo pair (large, and not needed to reference to it) is loaded only with
@@ -531,9 +516,7 @@ class NetworkStore:
         try:
             return self._point_from_rows(row, array_rows, pair)
         except (ValueError, TypeError) as exc:  # wrong values or types in the stored rows
-            raise NetworkFileError(
-                f"{self.path}: corrupt reference point {point_id} ({exc})"
-            ) from exc
+            raise NetworkFileError(f"{self.path}: corrupt reference point {point_id} ({exc})") from exc
 
     @staticmethod
     def _point_from_rows(row: tuple, rows: list[tuple], pair: tuple | None) -> ReferencePoint:

@@ -18,12 +18,8 @@ MIN_RAY_DESCENT = 1e-3
 
 def footprint(camera: StereoCamera, T_sps_cam: np.ndarray, ground_z: float) -> Polygon:
     """The left image's footprint on the plane ``z = ground_z`` (SPS x, y)."""
-    corners = np.array(
-        [[0, 0], [camera.width, 0], [camera.width, camera.height], [0, camera.height]], float
-    )
-    rays_cam = np.column_stack(
-        [(corners - [camera.cx, camera.cy]) / [camera.fx, camera.fy], np.ones(4)]
-    )
+    corners = np.array([[0, 0], [camera.width, 0], [camera.width, camera.height], [0, camera.height]], float)
+    rays_cam = np.column_stack([(corners - [camera.cx, camera.cy]) / [camera.fx, camera.fy], np.ones(4)])
     rays = rays_cam @ T_sps_cam[:3, :3].T
     rays[:, 2] = np.minimum(rays[:, 2], -MIN_RAY_DESCENT)
     origin = T_sps_cam[:3, 3]

@@ -63,9 +63,7 @@ def _default_scene_factory(seed: int) -> SceneGeometry:
     return build_scene(seed=seed)
 
 
-def _default_renderer_factory(
-    scene: Any, camera: StereoCamera, water: str, seed: int, backend: str
-) -> Any:
+def _default_renderer_factory(scene: Any, camera: StereoCamera, water: str, seed: int, backend: str) -> Any:
     from vcrn.sim.render import make_renderer
 
     return make_renderer(scene, camera, water=water, seed=seed, backend=backend)
@@ -137,9 +135,7 @@ def simulate(
     frames_written: dict[str, int] = {}
     try:
         scene.sps_model.save(tmp / "sps.yaml")
-        (tmp / "scenario.yaml").write_text(
-            yaml.safe_dump(scenario.model_dump(mode="json"), sort_keys=False)
-        )
+        (tmp / "scenario.yaml").write_text(yaml.safe_dump(scenario.model_dump(mode="json"), sort_keys=False))
         columns = (
             TextColumn("{task.description}"),
             BarColumn(),

@@ -20,9 +20,7 @@ from vcrn.sim.trajectory import RunTrajectory, SceneGeometry, run_seed
 NAV_NOISE_PURPOSE = 2
 
 
-def _gauss_markov(
-    rng: np.random.Generator, t: np.ndarray, sigma: float, tau: float, dims: int
-) -> np.ndarray:
+def _gauss_markov(rng: np.random.Generator, t: np.ndarray, sigma: float, tau: float, dims: int) -> np.ndarray:
     """Stationary first-order Gauss-Markov process sampled at times ``t``."""
     out = np.empty((len(t), dims))
     out[0] = rng.normal(0.0, sigma, dims)
@@ -45,9 +43,7 @@ def simulate_nav(traj: RunTrajectory, scene: SceneGeometry, noise: NavNoise, see
     position[:, 2] += rng.normal(0.0, noise.depth_sigma_m, n)
 
     yaw_pitch_roll = Rotation.from_matrix(traj.T_sps_vehicle[:, :3, :3]).as_euler("ZYX")
-    roll_pitch_yaw = yaw_pitch_roll[:, ::-1] + rng.normal(
-        0.0, np.radians(noise.attitude_sigma_deg), (n, 3)
-    )
+    roll_pitch_yaw = yaw_pitch_roll[:, ::-1] + rng.normal(0.0, np.radians(noise.attitude_sigma_deg), (n, 3))
     roll_pitch_yaw[:, 2] = np.angle(np.exp(1j * roll_pitch_yaw[:, 2]))
 
     beneath = np.asarray(scene.surface_height(true_xyz[:, 0], true_xyz[:, 1]), dtype=float)

@@ -44,9 +44,7 @@ def _view_box(scene: SceneGeometry, runs: list[RunTrajectory]) -> tuple[float, f
     )
 
 
-def _draw_seafloor(
-    ax: plt.Axes, scene: SceneGeometry, box: tuple[float, float, float, float]
-) -> None:
+def _draw_seafloor(ax: plt.Axes, scene: SceneGeometry, box: tuple[float, float, float, float]) -> None:
     xmin, xmax, ymin, ymax = box
     xs = np.arange(xmin, xmax + 1e-9, GRID_STEP_M)
     ys = np.arange(ymin, ymax + 1e-9, GRID_STEP_M)
@@ -78,11 +76,7 @@ def _draw_initial_cover(
     ax: plt.Axes, scene: SceneGeometry, camera: StereoCamera, survey: RunTrajectory
 ) -> None:
     t = survey.timestamps - survey.timestamps[0]
-    step = (
-        max(1, int(round(INITIAL_COVER_STEP_S / max(np.median(np.diff(t)), 1e-9))))
-        if len(t) > 1
-        else 1
-    )
+    step = max(1, int(round(INITIAL_COVER_STEP_S / max(np.median(np.diff(t)), 1e-9)))) if len(t) > 1 else 1
     keep = np.flatnonzero(t <= SURVEY_INITIAL_S)[::step]
     T = survey.T_sps_cam[keep]
     ground = scene.seafloor_height(T[:, 0, 3], T[:, 1, 3])
@@ -93,9 +87,7 @@ def _draw_initial_cover(
             ax.fill(x, y, facecolor="white", edgecolor="white", alpha=0.25, linewidth=0.8, zorder=2)
 
 
-def _draw_track(
-    ax: plt.Axes, traj: RunTrajectory, colour: str, label_offset: tuple[int, int]
-) -> None:
+def _draw_track(ax: plt.Axes, traj: RunTrajectory, colour: str, label_offset: tuple[int, int]) -> None:
     xy = traj.T_sps_cam[:, :2, 3]
     t = traj.timestamps - traj.timestamps[0]
     ax.plot(xy[:, 0], xy[:, 1], color=colour, linewidth=1.4, label=traj.name, zorder=4)
@@ -124,9 +116,7 @@ def _draw_track(
         )
 
 
-def write_overview(
-    path: Path, scene: SceneGeometry, camera: StereoCamera, runs: list[RunTrajectory]
-) -> None:
+def write_overview(path: Path, scene: SceneGeometry, camera: StereoCamera, runs: list[RunTrajectory]) -> None:
     """Draw the mission's top view into ``path`` (PNG)."""
     box = _view_box(scene, runs)
     xmin, xmax, ymin, ymax = box

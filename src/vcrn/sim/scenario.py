@@ -61,9 +61,7 @@ class CameraConfig(_Strict):
     hfov_deg: float = Field(70.0, gt=0, lt=170)
     baseline: float = Field(0.25, gt=0)
     fps: float = Field(10.0, gt=0)
-    pitch_deg: float = Field(
-        0.0, ge=-60, le=60, description="0 = straight down, + = tilted forward"
-    )
+    pitch_deg: float = Field(0.0, ge=-60, le=60, description="0 = straight down, + = tilted forward")
 
     def stereo_camera(self) -> StereoCamera:
         """The rig as a ``StereoCamera``."""
@@ -127,9 +125,7 @@ class RunConfig(_Strict):
         for key in ("altitude_m", "object_clearance_m"):
             values = getattr(self, key)
             if isinstance(values, list) and len(values) != len(self.waypoints):
-                raise ValueError(
-                    f"{key} lists {len(values)} values for {len(self.waypoints)} waypoints"
-                )
+                raise ValueError(f"{key} lists {len(values)} values for {len(self.waypoints)} waypoints")
         return self
 
 
@@ -146,9 +142,7 @@ class Scenario(_Strict):
     @model_validator(mode="after")
     def _check(self) -> Scenario:
         if self.version != SCENARIO_VERSION:
-            raise ValueError(
-                f"unsupported scenario version {self.version} (expected {SCENARIO_VERSION})"
-            )
+            raise ValueError(f"unsupported scenario version {self.version} (expected {SCENARIO_VERSION})")
         names = [r.name for r in self.runs]
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
@@ -193,7 +187,5 @@ def load_preset(name: str) -> Scenario:
     """A built-in scenario by name (``paper``: the paper's survey + near/far working runs)."""
     path = PRESETS_DIR / f"{name}.yaml"
     if not path.is_file():
-        raise ScenarioError(
-            f"unknown scenario preset {name!r}; available: {', '.join(preset_names())}"
-        )
+        raise ScenarioError(f"unknown scenario preset {name!r}; available: {', '.join(preset_names())}")
     return load_scenario(path)

@@ -201,9 +201,7 @@ def _max_surface_near(scene: SceneGeometry, xy: np.ndarray, radius: float) -> np
 
 def _profile(values: float | list[float], s: np.ndarray, s_waypoints: np.ndarray) -> np.ndarray:
     """A per-run value, or per-waypoint values interpolated along the path."""
-    return (
-        np.interp(s, s_waypoints, values) if isinstance(values, list) else np.full(len(s), values)
-    )
+    return np.interp(s, s_waypoints, values) if isinstance(values, list) else np.full(len(s), values)
 
 
 def _height_profile(
@@ -248,10 +246,7 @@ def _check_clearance(run: RunConfig, scene: SceneGeometry, xyz: np.ndarray, t: n
             f"object top {beneath[k] - seabed:.2f} m)"
         )
     else:
-        problem = (
-            f"would be only {clearance[k]:.2f} m above what lies beneath "
-            f"(minimum {MIN_CLEARANCE_M} m)"
-        )
+        problem = f"would be only {clearance[k]:.2f} m above what lies beneath (minimum {MIN_CLEARANCE_M} m)"
     raise ScenarioError(
         f"run {run.name!r}: {where} the camera {problem}; raise altitude_m or object_clearance_m"
     )
@@ -262,9 +257,7 @@ def run_seed(seed: int, run_name: str, purpose: int) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(run_name.encode()), purpose])
 
 
-def plan_run(
-    run: RunConfig, camera: CameraConfig, scene: SceneGeometry, seed: int
-) -> RunTrajectory:
+def plan_run(run: RunConfig, camera: CameraConfig, scene: SceneGeometry, seed: int) -> RunTrajectory:
     """The full-rate trajectory; ``ScenarioError`` if it leaves the seafloor or hits something."""
     waypoints = resolve_waypoints(run, scene.sps_model)
     max_altitude = max(run.altitude_m) if isinstance(run.altitude_m, list) else run.altitude_m
@@ -275,9 +268,7 @@ def plan_run(
     except ScenarioError as exc:
         raise ScenarioError(f"run {run.name!r}: {exc}") from exc
     path_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))])
-    s_waypoints = np.array(
-        [path_s[np.argmin(np.linalg.norm(path_xy - w, axis=1))] for w in waypoints]
-    )
+    s_waypoints = np.array([path_s[np.argmin(np.linalg.norm(path_xy - w, axis=1))] for w in waypoints])
     s_waypoints[0], s_waypoints[-1] = 0.0, path_s[-1]
     s_waypoints = np.maximum.accumulate(s_waypoints)
 
@@ -291,10 +282,7 @@ def plan_run(
     wobble = _disturbances(run.disturbance, t, run_seed(seed, run.name, 1))
     left = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
     xy = xy + wobble["sway"][:, None] * left
-    z = (
-        _height_profile(run, scene, xy, s, s_waypoints, camera.fps / run.speed_mps)
-        + wobble["heave"]
-    )
+    z = _height_profile(run, scene, xy, s, s_waypoints, camera.fps / run.speed_mps) + wobble["heave"]
     xyz = np.column_stack([xy, z])
     _check_clearance(run, scene, xyz, t)
 

@@ -29,12 +29,9 @@ from vcrn.trajectory import Trajectory
 
 ASL_IMAGE_HEADER = "#timestamp [ns],filename"
 ASL_GROUNDTRUTH_HEADER = (
-    "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], "
-    "q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z []"
+    "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z []"
 )
-NAV_HEADER = (
-    "#timestamp [ns],x [m],y [m],z [m],roll [rad],pitch [rad],yaw [rad],altitude [m],sigma_xy [m]"
-)
+NAV_HEADER = "#timestamp [ns],x [m],y [m],z [m],roll [rad],pitch [rad],yaw [rad],altitude [m],sigma_xy [m]"
 DEPTH_MAX_MM = np.iinfo(np.uint16).max
 IMAGE_WORKERS = 2
 MAX_PENDING_IMAGES = 12
@@ -58,9 +55,7 @@ def _rate(rate_hz: float) -> str:
     return f"{rate_hz:.10g}"
 
 
-def camera_sensor_yaml(
-    camera: StereoCamera, T_body_cam: np.ndarray, rate_hz: float, comment: str
-) -> str:
+def camera_sensor_yaml(camera: StereoCamera, T_body_cam: np.ndarray, rate_hz: float, comment: str) -> str:
     """A camera ``sensor.yaml`` in EuRoC's own layout (ideal pinhole, zero distortion)."""
     return (
         "%YAML:1.0\n"
@@ -158,9 +153,7 @@ def write_run(
     number of frames written; the csv files list exactly those.
     """
     mav0 = run_dir / "mav0"
-    folders = {
-        name: mav0 / name / "data" for name in ("cam0", "cam1", *(["depth0"] if with_depth else []))
-    }
+    folders = {name: mav0 / name / "data" for name in ("cam0", "cam1", *(["depth0"] if with_depth else []))}
     for folder in folders.values():
         folder.mkdir(parents=True, exist_ok=True)
     stamps = nav.timestamps_ns
@@ -181,18 +174,14 @@ def write_run(
     if written != len(stamps):
         raise ValueError(f"{run_dir}: {written} frames rendered for {len(stamps)} timestamps")
 
-    image_list = (
-        "\n".join([ASL_IMAGE_HEADER, *(f"{int(ns)},{int(ns)}.png" for ns in stamps)]) + "\n"
-    )
+    image_list = "\n".join([ASL_IMAGE_HEADER, *(f"{int(ns)},{int(ns)}.png" for ns in stamps)]) + "\n"
     T_body_cam1 = make_T(t=[camera.baseline, 0.0, 0.0])
     for name, T_body_cam, comment in (
         ("cam0", np.eye(4), "vcrn simulator left camera (body)"),
         ("cam1", T_body_cam1, "vcrn simulator right camera"),
     ):
         (mav0 / name / "data.csv").write_text(image_list)
-        (mav0 / name / "sensor.yaml").write_text(
-            camera_sensor_yaml(camera, T_body_cam, rate_hz, comment)
-        )
+        (mav0 / name / "sensor.yaml").write_text(camera_sensor_yaml(camera, T_body_cam, rate_hz, comment))
     if with_depth:
         (mav0 / "depth0" / "data.csv").write_text(image_list)
 
