@@ -48,8 +48,10 @@ class OdometryConfig:
     match_ratio: float = 0.9
     ransac_reprojection_px: float = 2.0
     ransac_iterations: int = 100
-    refine_iterations: int = 4
+    refine_iterations: int = 6
     huber_sigma: float = 2.0
+    huber_iterations: int = 2
+    tukey_sigma: float = 6.0
     sigma_disparity_px: float = 0.3
     max_relative_depth_sigma: float = 0.01
     landmark_max_age: int = 3
@@ -192,9 +194,10 @@ class StereoOdometry:
         fallback = T_w_pred
         if matches < c.min_inliers:
             return fallback, "failed", matches, lm[:0], ft[:0], f"only {matches} map matches"
-        T_cam_w = self._ransac(self.map.position[lm], feats.keypoints[ft])
-        if T_cam_w is None:
+        found = self._ransac(self.map.position[lm], feats.keypoints[ft])
+        if found is None:
             return fallback, "failed", matches, lm[:0], ft[:0], "PnP RANSAC found no pose"
+        T_cam_w, _ = found
         uv = self._track_subpixel(left, lm, feats, ft)
         T_cam_w, inl, p_post, cov_post = self._refine(T_cam_w, lm, feats, ft, uv)
         if inl.sum() < c.min_inliers:
@@ -221,7 +224,8 @@ class StereoOdometry:
         good = cost <= c.max_hamming
         return front[q[good]], t[good]
 
-    def _ransac(self, p_w: np.ndarray, uv: np.ndarray) -> np.ndarray | None:
+    def _ransac(self, p_w: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """PnP RANSAC: ``T_cam_w`` and the indices of its inliers, or None."""
         c = self.config
         cv2.setRNGSeed(c.seed)
         ok, rvec, tvec, inliers = cv2.solvePnPRansac(
@@ -236,7 +240,7 @@ class StereoOdometry:
         )
         if not ok or inliers is None or len(inliers) < c.min_inliers:
             return None
-        return make_T(cv2.Rodrigues(rvec)[0], tvec.reshape(3))
+        return make_T(cv2.Rodrigues(rvec)[0], tvec.reshape(3)), inliers.reshape(-1)
 
     def _track_subpixel(
         self, left: np.ndarray, lm: np.ndarray, feats: StereoFeatures, ft: np.ndarray
@@ -320,7 +324,11 @@ class StereoOdometry:
             if it == c.refine_iterations:
                 break
             e = np.sqrt(err2 / dof)
-            w = np.where(e <= c.huber_sigma, 1.0, c.huber_sigma / np.maximum(e, 1e-12)) * front
+            if it < c.huber_iterations:
+                w = np.where(e <= c.huber_sigma, 1.0, c.huber_sigma / np.maximum(e, 1e-12))
+            else:  # Tukey: matches far off the converging pose stop pulling at all
+                w = np.clip(1.0 - (e / c.tukey_sigma) ** 2, 0.0, None) ** 2
+            w = w * front
             J = np.zeros((n, 3, 3))
             J[:, 0, 0] = cam.fx * iz
             J[:, 0, 2] = -cam.fx * p[:, 0] * iz**2
