@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from vcrn.camera import StereoCamera
+from vcrn.frontend import to_gray
 
 
 @dataclass(frozen=True)
@@ -77,20 +78,6 @@ class StereoCloud:
         """A cloud without points (featureless or empty images)."""
         z2 = np.zeros((0, 2))
         return StereoCloud(z2, z2.copy(), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
-
-
-def to_gray(image: np.ndarray) -> np.ndarray:
-    """Grayscale uint8 view of an RGB or grayscale image."""
-    image = np.asarray(image)
-    if image.ndim == 3 and image.shape[2] == 3:
-        image = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
-    elif image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if image.ndim != 2:
-        raise ValueError(f"expected an (H, W) or (H, W, 3) image, got shape {image.shape}")
-    if image.dtype != np.uint8:
-        image = np.clip(image, 0, 255).astype(np.uint8)
-    return np.ascontiguousarray(image)
 
 
 def detect_corners(gray: np.ndarray, params: CornerParams = CornerParams()) -> np.ndarray:

@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, field_validator, model_validator
 
 from vcrn.errors import InputError
+from vcrn.yamlfile import load_yaml_model
 
 SPS_MODEL_VERSION = 1
 
@@ -134,19 +135,4 @@ class SpsModel(BaseModel):
 
 def load_sps_model(path: str | Path) -> SpsModel:
     """Read and validate an SPS model file; raises ``SpsModelError`` with a one-line message."""
-    path = Path(path)
-    if not path.is_file():
-        raise SpsModelError(f"{path}: SPS model file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise SpsModelError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from exc
-    if not isinstance(data, dict):
-        raise SpsModelError(f"{path}: expected a mapping with 'objects', got {type(data).__name__}")
-    try:
-        return SpsModel.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(p) for p in err["loc"])
-        msg = err["msg"].removeprefix("Value error, ")
-        raise SpsModelError(f"{path}: {where + ': ' if where else ''}{msg}") from exc
+    return load_yaml_model(path, SpsModel, "SPS model", SpsModelError)

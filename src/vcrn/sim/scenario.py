@@ -26,19 +26,18 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
     Discriminator,
     Field,
     Tag,
-    ValidationError,
     model_validator,
 )
 
 from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
+from vcrn.yamlfile import load_yaml_model
 
 SCENARIO_VERSION = 1
 PRESETS_DIR = Path(__file__).parent / "presets"
@@ -160,22 +159,7 @@ class Scenario(_Strict):
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario YAML file; raises ``ScenarioError`` with a one-line message."""
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: scenario file not found")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from exc
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: expected a mapping with 'runs', got {type(data).__name__}")
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(p) for p in err["loc"])
-        msg = err["msg"].removeprefix("Value error, ")
-        raise ScenarioError(f"{path}: {where + ': ' if where else ''}{msg}") from exc
+    return load_yaml_model(path, Scenario, "scenario", ScenarioError)
 
 
 def preset_names() -> list[str]:
