@@ -1,0 +1,58 @@
+"""Survey/inspect from files: outputs, and bad input that must leave the network untouched."""
+
+import json
+
+import pytest
+
+from vcrn.errors import InputError
+from vcrn.runs import run_mission
+from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
+
+
+def mission(folder, width=320, height=240, frames=4):
+    seq = WarpedTextureSequence(WarpedTextureConfig(width=width, height=height, frames=frames, altitude=2.5))
+    return write_kitti_folder(seq, folder)
+
+
+@pytest.fixture()
+def surveyed(tmp_path):
+    network = tmp_path / "net.sqlite"
+    summary = run_mission(mission(tmp_path / "survey"), network, None, tmp_path / "res_survey", "survey")
+    return tmp_path, network, summary
+
+
+def test_survey_writes_the_contracted_outputs(surveyed):
+    tmp_path, _, summary = surveyed
+    res = tmp_path / "res_survey"
+    for name in (
+        "trajectory_wcs2.tum",
+        "trajectory_wcs1.tum",
+        "trajectory_sps.tum",
+        "events.jsonl",
+        "summary.json",
+    ):
+        assert (res / name).is_file(), name
+    assert summary["positions"] == 4 and summary["linked"] == "survey"
+    assert json.loads((res / "summary.json").read_text())["positions_in_wcs1"] == 4
+
+
+def test_mission_with_another_camera_is_refused_and_the_network_untouched(surveyed):
+    tmp_path, network, _ = surveyed
+    before = network.read_bytes()
+    other = mission(tmp_path / "other", width=400, height=300)
+    with pytest.raises(InputError, match="camera differs"):
+        run_mission(other, network, None, tmp_path / "res_other", "inspection")
+    assert network.read_bytes() == before
+    assert not (tmp_path / "res_other").exists()
+
+
+def test_existing_result_folder_is_refused(surveyed):
+    tmp_path, network, _ = surveyed
+    with pytest.raises(InputError, match="not empty"):
+        run_mission(tmp_path / "survey", network, None, tmp_path / "res_survey", "inspection")
+
+
+def test_a_second_survey_is_refused(surveyed):
+    tmp_path, network, _ = surveyed
+    with pytest.raises(InputError, match="already has a survey"):
+        run_mission(tmp_path / "survey", network, None, tmp_path / "res2", "survey")
