@@ -114,6 +114,7 @@ class Navigator:
         self.sps_pairs: list[tuple[np.ndarray, np.ndarray]] = []
         self.T_sps_w1: np.ndarray | None = None
         self.last_pr1_position: np.ndarray | None = None
+        self.fix: int | None = None
         self.survey_start: ReferencePoint | None = None if kind == "survey" else self._survey_start()
 
     # ----------------------------------------------------------------- per position
@@ -125,7 +126,9 @@ class Navigator:
         k = len(self.estimates)
         T_w2 = step.T_w_cam
         features = _frame_features(step.features)
-        rough = self._rough(frame.timestamp)
+        # the coarse-navigation fix of this position (index into self.nav), and its position
+        self.fix = self.nav.index_at(frame.timestamp) if self.nav is not None else None
+        rough = None if self.fix is None else self.nav.position[self.fix].copy()
         if self.kind == "inspection":
             if k == 0:
                 self._start_link(k, frame, T_w2, features, rough)
@@ -234,10 +237,7 @@ class Navigator:
                 p[0] - half, p[0] + half, p[1] - half, p[1] + half, p[2] - half, p[2] + half
             )
         elif rough is not None:
-            sigma = (
-                float(self.nav.sigma_xy[self.nav.index_at(self._time(k))]) if self.nav is not None else 1.0
-            )
-            half = c.neighbourhood_m + 3 * sigma
+            half = c.neighbourhood_m + 3 * float(self.nav.sigma_xy[self.fix])
             ids = self.store.query_rough_box(
                 rough[0] - half, rough[0] + half, rough[1] - half, rough[1] + half
             )
@@ -326,9 +326,7 @@ class Navigator:
         if footprint is None:
             return None
         T_w1_plane, xy = footprint
-        altitude = None
-        if self.nav is not None and (i := self.nav.index_at(frame.timestamp)) is not None:
-            altitude = float(self.nav.altitude[i])
+        altitude = None if self.fix is None else float(self.nav.altitude[self.fix])
         filming = FilmingParameters(self.camera, altitude, T_w1_plane, xy)
         extra = {}
         if recognition is not None:
@@ -336,15 +334,6 @@ class Navigator:
         return ReferencePoint(
             kind, self.run.id, k, frame.timestamp, T_w1, sigma, rough, filming, features, **extra
         )
-
-    def _rough(self, timestamp: float) -> np.ndarray | None:
-        if self.nav is None:
-            return None
-        i = self.nav.index_at(timestamp)
-        return None if i is None else self.nav.position[i].copy()
-
-    def _time(self, k: int) -> float:
-        return self.estimates[k - 1].timestamp if k and k <= len(self.estimates) else 0.0
 
     def _event(self, k, frame, kind, pr, accepted, reason, result=None, before=None, after=None) -> None:
         event = {"kind": kind, "id": pr.id, "accepted": bool(accepted), "reason": reason}
