@@ -18,6 +18,7 @@ import numpy as np
 from vcrn.datasets import open_dataset
 from vcrn.datasets.formats import read_tum
 from vcrn.errors import InputError
+from vcrn.geometry import inv_T
 from vcrn.metrics import associate
 from vcrn.odometry import run_odometry, trajectory_of
 from vcrn.trajectory import Trajectory
@@ -57,18 +58,24 @@ class RunEvaluation:
         return float(np.sqrt(np.mean(net[ok] ** 2))), float(np.sqrt(np.mean(vo[ok] ** 2))), int(ok.sum())
 
 
-def errors_against(est_path: Path, gt: Trajectory, timestamps: np.ndarray) -> np.ndarray:
-    """Unaligned position error per timestamp of a TUM estimate (NaN where it has no pose)."""
+def errors_at(est: Trajectory, gt: Trajectory, timestamps: np.ndarray) -> np.ndarray:
+    """Unaligned position error of an estimate at each of ``timestamps`` (NaN where it has none)."""
     out = np.full(len(timestamps), np.nan)
-    if not est_path.is_file() or est_path.stat().st_size == 0:
+    if len(est) == 0:
         return out
-    est = read_tum(est_path)
     e, g = associate(est, gt, max_dt=1e-3)
     index = {round(t, 6): i for i, t in enumerate(timestamps)}
     for t, pe, pg in zip(e.timestamps, e.positions, g.positions, strict=True):
         if (i := index.get(round(t, 6))) is not None:
             out[i] = float(np.linalg.norm(pe - pg))
     return out
+
+
+def _read_estimate(path: Path) -> Trajectory:
+    """A result's TUM trajectory; empty when the run never reached that frame."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return Trajectory([], [])
+    return read_tum(path)
 
 
 def evaluate_run(result: Path, mission: Path, survey_mission: Path, step: int = 1) -> RunEvaluation:
@@ -78,18 +85,15 @@ def evaluate_run(result: Path, mission: Path, survey_mission: Path, step: int = 
     if dataset.ground_truth is None or survey.ground_truth is None:
         missing = mission if dataset.ground_truth is None else survey_mission
         raise InputError(f"{missing}: no ground truth (state_groundtruth_estimate0) to evaluate against")
-    T_w1_sps = np.linalg.inv(survey.ground_truth.poses[0])
+    T_w1_sps = inv_T(survey.ground_truth.poses[0])
     gt_w1 = dataset.ground_truth.transformed(T_w1_sps)
     positions = json.loads((result / "positions.json").read_text())
     timestamps = np.array([p[1] for p in positions])
-    network_w1 = errors_against(result / "trajectory_wcs1.tum", gt_w1, timestamps)
-    network_sps = errors_against(result / "trajectory_sps.tum", dataset.ground_truth, timestamps)
+    network_w1 = errors_at(_read_estimate(result / "trajectory_wcs1.tum"), gt_w1, timestamps)
+    network_sps = errors_at(_read_estimate(result / "trajectory_sps.tum"), dataset.ground_truth, timestamps)
     plain = trajectory_of(list(run_odometry(dataset, step=step)))
     T_w1_start = gt_w1.interpolate(plain.timestamps[:1], max_gap=1e-3).poses[0]
-    plain_w1 = Trajectory(plain.timestamps, T_w1_start @ plain.poses)
-    e, g = associate(plain_w1, gt_w1, max_dt=1e-3)
-    plain_err = np.full(len(timestamps), np.nan)
-    plain_err[: len(e)] = np.linalg.norm(e.positions - g.positions, axis=1)
+    plain_err = errors_at(Trajectory(plain.timestamps, T_w1_start @ plain.poses), gt_w1, timestamps)
     rows = []
     for line in (result / "events.jsonl").read_text().splitlines():
         event = json.loads(line)
@@ -102,13 +106,14 @@ def evaluate_run(result: Path, mission: Path, survey_mission: Path, step: int = 
                 k,
                 event["kind"],
                 event.get("id") if isinstance(event.get("id"), int) else None,
-                _finite(plain_err[k]),
-                _finite(errors[k - 1]) if k > 0 else None,
-                _finite(errors[k]),
+                finite_or_none(plain_err[k]),
+                finite_or_none(errors[k - 1]) if k > 0 else None,
+                finite_or_none(errors[k]),
             )
         )
     return RunEvaluation(timestamps, network_w1, network_sps, plain_err, rows)
 
 
-def _finite(x: float) -> float | None:
+def finite_or_none(x: float) -> float | None:
+    """A float, or None where it is NaN or infinite (for JSON and tables)."""
     return float(x) if np.isfinite(x) else None

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from vcrn.errors import InputError
-from vcrn.evaluation import RunEvaluation, evaluate_run
+from vcrn.evaluation import RunEvaluation, evaluate_run, finite_or_none
 from vcrn.navigator import NavigatorConfig
 from vcrn.runs import run_mission
 
@@ -69,11 +69,7 @@ def _as_json(ev: RunEvaluation) -> dict:
             "ratio": net / vo if vo and np.isfinite(vo) else None,
         },
         "references": [asdict(r) for r in ev.references],
-        "network_w1_error_m": _nan_to_none(ev.network_w1),
-        "network_sps_error_m": _nan_to_none(ev.network_sps),
-        "plain_vo_w1_error_m": _nan_to_none(ev.plain_vo_w1),
+        "network_w1_error_m": [finite_or_none(x) for x in ev.network_w1],
+        "network_sps_error_m": [finite_or_none(x) for x in ev.network_sps],
+        "plain_vo_w1_error_m": [finite_or_none(x) for x in ev.plain_vo_w1],
     }
-
-
-def _nan_to_none(a: np.ndarray) -> list[float | None]:
-    return [float(x) if np.isfinite(x) else None for x in a]
