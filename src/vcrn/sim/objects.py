@@ -26,15 +26,22 @@ DARK = (0.12, 0.12, 0.13)
 ORANGE = (0.9, 0.32, 0.04)
 RED = (0.65, 0.06, 0.04)
 WHITE = (0.85, 0.85, 0.83)
-MATTRESS = (0.2, 0.2, 0.21)
+MATTRESS_TINT = (0.42, 0.42, 0.45)  # concrete grey, times the silted seabed texture
 BURY = -0.4  # z of the buried bottoms, object frame
 PAD_TOP = 0.06  # top of the concrete mattress each structure stands on (above the ripples)
 
 
 def mattress(lo: tuple[float, float], hi: tuple[float, float], T: np.ndarray | None = None) -> ConvexPart:
-    """A dark concrete mattress (scour protection) on the seabed: a plain background that keeps
-    the seafloor texture away from the structure's corners in the images."""
-    return box((lo[0], lo[1], BURY), (hi[0], hi[1], PAD_TOP), MATTRESS, T)
+    """A concrete mattress (scour protection) on the seabed, grey and silted over: its top carries
+    the seafloor texture (tinted), so stereo and odometry find features on it as on real ones."""
+    return box((lo[0], lo[1], BURY), (hi[0], hi[1], PAD_TOP), textured(MATTRESS_TINT), T)
+
+
+def textured(tint: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The colour code of a part whose albedo is the silted seabed texture (``SeabedTexture.silted``)
+    at the fragment times ``tint``:
+    the tint negated (painted colours are never negative). Both renderers decode it."""
+    return (-tint[0], -tint[1], -tint[2])
 
 
 @dataclass

@@ -90,7 +90,7 @@ class GLRenderer:
         lamps = f"#define N_LAMPS {len(w.lamp_offsets)}\n"
         library = scene.texture.glsl_defines() + (SHADERS / "seabed.glsl").read_text()
         self.seabed_prog = self._program("scene.vert", "scene.frag", lamps + "#define TEXTURED\n", library)
-        self.object_prog = self._program("scene.vert", "scene.frag", lamps)
+        self.object_prog = self._program("scene.vert", "scene.frag", lamps, library)
         switches = (
             ("BLUR", w.blur_sigma_px > 0),
             ("VIGNETTING", w.vignetting > 0),
@@ -179,8 +179,9 @@ class GLRenderer:
             ("u_grain", self._float_texture(tex.grain.values, False, True)),
         ]
         for unit, (name, t) in enumerate(textures, start=3):
-            if name in self.seabed_prog:
-                self.seabed_prog[name] = unit
+            for prog in (self.seabed_prog, self.object_prog):
+                if name in prog:
+                    prog[name] = unit
             t.use(unit)
         self._seabed_textures = textures
 

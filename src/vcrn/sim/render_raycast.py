@@ -68,7 +68,10 @@ class RaycastRenderer:
         albedo = np.empty((len(face), 3))
         on_seabed = face < self.n_seabed_faces
         albedo[on_seabed] = self.scene.texture.albedo(p[on_seabed, 0], p[on_seabed, 1])
-        albedo[~on_seabed] = self.colours[face[~on_seabed] - self.n_seabed_faces]
+        colour = self.colours[face[~on_seabed] - self.n_seabed_faces]
+        tinted = colour[:, 0] < 0  # objects.textured: the silted seabed texture times the tint
+        colour[tinted] *= -self.scene.texture.silted(p[~on_seabed][tinted, 0], p[~on_seabed][tinted, 1])
+        albedo[~on_seabed] = colour
         radiance = np.tile(np.asarray(self.water.veiling_light, dtype=float), (cam.height * cam.width, 1))
         radiance[ray] = albedo * gain + back
         z = np.full(cam.height * cam.width, np.inf)

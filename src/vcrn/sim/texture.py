@@ -37,6 +37,8 @@ NOISE_STEP = 2.0  # metres between the brightness / hue lattice nodes
 NOISE_GRAIN = 0.035  # metres between the grain lattice nodes
 SAND_A = (0.86, 0.80, 0.62)
 SAND_B = (0.60, 0.66, 0.56)
+SILT_GREY = 0.35  # mean albedo the silt layer on a structure's textured part fades towards
+SILT_CONTRAST = 0.5  # how much of the seabed texture's contrast shows through that layer
 
 
 def lowbias32(x: np.ndarray) -> np.ndarray:
@@ -306,6 +308,10 @@ class SeabedTexture:
         tint = np.asarray(SAND_A) + (np.asarray(SAND_B) - np.asarray(SAND_A)) * hue[..., None]
         return np.clip(grey[..., None] * tint, 0.0, 1.0)
 
+    def silted(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The texture as seen on silted concrete: contrast ``SILT_CONTRAST`` around ``SILT_GREY``."""
+        return SILT_GREY + SILT_CONTRAST * (self.albedo(x, y) - SILT_GREY)
+
     def glsl_defines(self) -> str:
         """``#define`` lines that give ``shaders/seabed.glsl`` exactly these constants."""
         R = _grid_2_R()
@@ -321,6 +327,8 @@ class SeabedTexture:
             "BLEND_EDGE_1": f"{BLEND_EDGE[1]!r}",
             "SAND_A": "vec3({}, {}, {})".format(*SAND_A),
             "SAND_B": "vec3({}, {}, {})".format(*SAND_B),
+            "SILT_GREY": f"{SILT_GREY!r}",
+            "SILT_CONTRAST": f"{SILT_CONTRAST!r}",
             "NOISE_STEP": f"{self.noise.step!r}",
             "NOISE_ORIGIN": f"vec2({float(self.noise.i0)!r}, {float(self.noise.j0)!r})",
             "GRAIN_STEP": f"{self.grain.step!r}",

@@ -1,5 +1,6 @@
 // Radiance of one surface fragment: albedo times the interpolated light gain plus backscatter.
-// render_gl.py prepends #version, and for the seabed TEXTURED plus seabed.glsl.
+// render_gl.py prepends #version and seabed.glsl, and for the seabed TEXTURED. An object colour
+// below zero codes a textured part (objects.textured): the silted seabed texture times the tint.
 in vec3 v_world;
 in vec3 v_colour;
 in vec3 v_gain;
@@ -11,7 +12,7 @@ void main() {
 #ifdef TEXTURED
     vec3 albedo = seabed_albedo(v_world.xy);
 #else
-    vec3 albedo = v_colour;
+    vec3 albedo = v_colour.r < 0.0 ? -v_colour * silted_albedo(v_world.xy) : v_colour;
 #endif
     f_radiance = vec4(albedo * v_gain + v_backscatter, v_z);
 }

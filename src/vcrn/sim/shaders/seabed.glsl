@@ -50,3 +50,7 @@ vec3 seabed_albedo(vec2 p) {
     float grey = (0.42 + 0.3 * (big - 0.5)) * (1.0 + 2.2 * detail + 0.35 * grain);
     return clamp(grey * mix(SAND_A, SAND_B, hue), 0.0, 1.0);
 }
+
+vec3 silted_albedo(vec2 p) {
+    return SILT_GREY + SILT_CONTRAST * (seabed_albedo(p) - SILT_GREY);
+}
