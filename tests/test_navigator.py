@@ -12,7 +12,9 @@ from vcrn.network.store import NetworkStore
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
 
 CONFIG = WarpedTextureConfig(width=640, height=480, altitude=2.5, seed=4)
-NAV = NavigatorConfig(pr1_spacing_m=0.25, survey_pr1_distance_m=1.0, recognition_every=10**9)
+NAV = NavigatorConfig(
+    pr1_spacing_m=0.25, survey_pr1_distance_m=1.0, recognition_every=10**9, reference_min_sigma_m=0.0
+)  # a site a tenth of the real size: reference whenever it lowers the predicted error
 
 
 def path(start, end, yaw_start, yaw_end, n):
@@ -90,7 +92,8 @@ def test_far_start_is_linked_at_the_first_pr1_it_meets(site):
 
 def test_kitti_even_frames_survey_odd_frames_inspect(tmp_path):
     """Real images: a network from the even frames, an inspection run on the odd frames (about
-    0.6 m away); no coarse navigation, so the start link is tried first."""
+    0.6 m away); no coarse navigation, so the start link is tried first. Every reference is used
+    (not only those that lower the predicted error), to test the registrations on real images."""
     from vcrn.datasets import open_dataset
 
     from conftest import shared_path
@@ -103,9 +106,8 @@ def test_kitti_even_frames_survey_odd_frames_inspect(tmp_path):
     )
     for i in range(0, len(ds), 2):
         survey.process(ds[i])
-    inspect = Navigator(
-        store, ds.camera, None, "odd", "inspection", None, NavigatorConfig(recognition_every=10**9)
-    )
+    every_reference = NavigatorConfig(recognition_every=10**9, only_gainful_references=False)
+    inspect = Navigator(store, ds.camera, None, "odd", "inspection", None, every_reference)
     odd = list(range(1, len(ds), 2))
     for i in odd:
         inspect.process(ds[i])

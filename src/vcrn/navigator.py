@@ -16,6 +16,7 @@ Nothing here reads ground truth. This is the only module that knows the paper's 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -46,6 +47,8 @@ class NavigatorConfig:
     pr1_spacing_m: float = 1.0  # footprints overlapping along the path
     inspection_pr1_max_sigma_m: float = 0.04  # later runs add PR1s where they are this accurate
     reference_every: int = 1  # positions between referencing attempts
+    reference_min_sigma_m: float = 0.03  # below this predicted error VO is as good as a reference
+    only_gainful_references: bool = True  # use a reference only where it lowers the predicted error
     recognition_every: int = 3  # positions between direct recognition attempts
     neighbourhood_m: float = 1.5  # half-size of the search box, grown by 3 sigma
     near_start_m: float = 3.0  # coarse-navigation distance that counts as a near start
@@ -206,16 +209,27 @@ class Navigator:
         """Find the points the vehicle may be near, check footprints, register, apply."""
         if features is None:
             return
+        c = self.config
+        current = {kind: self._current_sigma(kind, T_w2) for kind in ("PR1", "PR2")}
+        if not c.only_gainful_references:
+            current = {kind: np.inf for kind in current}
+        if all(v < c.reference_min_sigma_m for v in current.values()):
+            return
         for pr in self._candidates(k, T_w2, features, rough):
+            kind = pr.kind
+            if current[kind] < c.reference_min_sigma_m or pr.sigma_m + c.reference_sigma_m >= current[kind]:
+                continue  # it could not lower the predicted error enough to be worth its cost
             prior = None
             if self.w1 is not None:
                 prior = inv_T(pr.T_w1_pr) @ self.w1.pose(T_w2)
             result = register(features, pr.features, self.camera, prior)
-            kind = pr.kind
+            sigma = max(result.sigma_position_m, c.reference_sigma_m)
+            if result.accepted and pr.sigma_m + sigma >= current[kind]:
+                no_gain = "would not lower the predicted error"
+                result = dataclasses.replace(result, accepted=False, reason=no_gain)
             if result.accepted:
                 before = self._w1_pose(T_w2)[0]
                 T_w1_cur = pr.T_w1_pr @ result.T_ref_cur
-                sigma = max(result.sigma_position_m, self.config.reference_sigma_m)
                 if kind == "PR1" or self.w1 is None:
                     if self.w1 is None:
                         self._link(T_w1_cur @ inv_T(T_w2), "reference-point", k, pr, T_w2, sigma)
@@ -227,6 +241,17 @@ class Navigator:
                 self._event(k, frame, kind, pr, True, result.reason, result, before, T_w1_cur)
                 return
             self._event(k, frame, kind, pr, False, result.reason, result)
+
+    def _current_sigma(self, kind: str, T_w2: np.ndarray) -> float:
+        """The predicted error a PR1 (WCS1) or PR2 (SPS frame) reference would replace; infinite
+        before the link to WCS1, which any reference makes."""
+        if self.w1 is None:
+            return np.inf
+        T_w1, sigma_w1 = self._w1_pose(T_w2)
+        if kind == "PR1" or self.sps is None:
+            return sigma_w1
+        sigma_sps = self._sps_pose(T_w2, T_w1, sigma_w1)[1]
+        return np.inf if sigma_sps is None else sigma_sps
 
     def _candidates(self, k, T_w2, features, rough) -> list[ReferencePoint]:
         c = self.config
