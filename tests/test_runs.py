@@ -2,9 +2,13 @@
 
 import json
 
+import numpy as np
 import pytest
 
+from vcrn.datasets import open_dataset
+from vcrn.datasets.formats import read_tum
 from vcrn.errors import InputError
+from vcrn.odometry import run_odometry, trajectory_of
 from vcrn.runs import run_mission
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
 
@@ -28,12 +32,22 @@ def test_survey_writes_the_contracted_outputs(surveyed):
         "trajectory_wcs2.tum",
         "trajectory_wcs1.tum",
         "trajectory_sps.tum",
+        "trajectory_vo.tum",
         "events.jsonl",
         "summary.json",
     ):
         assert (res / name).is_file(), name
     assert summary["positions"] == 4 and summary["linked"] == "survey"
     assert json.loads((res / "summary.json").read_text())["positions_in_wcs1"] == 4
+
+
+def test_the_written_vo_chain_is_plain_vo_on_the_same_frames(surveyed):
+    """References never feed back into the odometry, so its chain is the plain VO baseline."""
+    tmp_path, _, _ = surveyed
+    written = read_tum(tmp_path / "res_survey" / "trajectory_vo.tum")
+    plain = trajectory_of(list(run_odometry(open_dataset(tmp_path / "survey"))))
+    np.testing.assert_allclose(written.timestamps, plain.timestamps)
+    np.testing.assert_allclose(written.positions, plain.positions, atol=1e-6)
 
 
 def test_mission_with_another_camera_is_refused_and_the_network_untouched(surveyed):

@@ -1,5 +1,5 @@
 """A survey or inspection run from files to files: mission folder + network + SPS model in,
-trajectories (WCS2, WCS1, SPS), ``events.jsonl`` and ``summary.json`` out."""
+trajectories (WCS2, WCS1, SPS, and the plain VO chain), ``events.jsonl`` and ``summary.json`` out."""
 
 from __future__ import annotations
 
@@ -119,6 +119,8 @@ def _write(out: Path, nav: Navigator, T_w1_w2: np.ndarray | None, summary: dict)
     else:
         wcs2 = [e.T_w2_cam for e in est]
     write_tum(tmp / "trajectory_wcs2.tum", Trajectory(t, np.stack(wcs2)))
+    # the odometry's own chain, untouched by references: plain VO on the same frames, for free
+    write_tum(tmp / "trajectory_vo.tum", Trajectory(t, np.stack([e.T_w2_cam for e in est])))
     for name, attr in (("trajectory_wcs1.tum", "T_w1_cam"), ("trajectory_sps.tum", "T_sps_cam")):
         rows = [(e.timestamp, getattr(e, attr)) for e in est if getattr(e, attr) is not None]
         traj = (
