@@ -20,6 +20,7 @@ import dataclasses
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 import shapely
 
@@ -55,6 +56,7 @@ class NavigatorConfig:
     min_footprint_overlap: float = 0.3
     max_candidates: int = 3
     own_point_min_age: int = 30  # positions before a run may reference its own new points
+    point_max_features: int = 1200  # features a stored point keeps (52 bytes each: <= 64 KB)
     sps_fit_min_positions: int = 5
 
 
@@ -118,6 +120,7 @@ class Navigator:
         self.T_sps_w1: np.ndarray | None = None
         self.last_pr1_position: np.ndarray | None = None
         self.fix: int | None = None
+        self._points: dict[int, ReferencePoint] = {}
         self.survey_start: ReferencePoint | None = None if kind == "survey" else self._survey_start()
 
     # ----------------------------------------------------------------- per position
@@ -242,6 +245,12 @@ class Navigator:
                 return
             self._event(k, frame, kind, pr, False, result.reason, result)
 
+    def _loaded(self, point_id: int) -> ReferencePoint:
+        """A stored point, read once per run (stored points never change; runs revisit them)."""
+        if point_id not in self._points:
+            self._points[point_id] = self.store.get_reference_point(point_id)
+        return self._points[point_id]
+
     def _current_sigma(self, kind: str, T_w2: np.ndarray) -> float:
         """The predicted error a PR1 (WCS1) or PR2 (SPS frame) reference would replace; infinite
         before the link to WCS1, which any reference makes."""
@@ -270,16 +279,20 @@ class Navigator:
             ids = self.store.reference_point_ids()
         points = []
         for pid in ids:
-            pr = self.store.get_reference_point(pid)
+            pr = self._loaded(pid)
             if pr.run_id == self.run.id and k - pr.position_index < c.own_point_min_age:
                 continue
             points.append(pr)
         if self.w1 is not None:
             points_w1 = transform_points(self.w1.pose(T_w2), features.points_cam)
+            # the footprint's outline once (top view); each point's ground plane is near level
+            outline_w1 = points_w1[
+                cv2.convexHull(points_w1[:, :2].astype(np.float32), returnPoints=False)[:, 0]
+            ]
             scored = []
             for pr in points:
                 # both footprints on the reference point's own ground plane
-                mine = _hull(transform_points(inv_T(pr.filming.T_w1_plane), points_w1)[:, :2])
+                mine = _polygon(transform_points(inv_T(pr.filming.T_w1_plane), outline_w1)[:, :2])
                 theirs = pr.filming.footprint_polygon()
                 if mine is None:
                     continue
@@ -348,6 +361,7 @@ class Navigator:
     # ----------------------------------------------------------------- helpers
     def _point(self, kind, k, frame, T_w1, sigma, features, rough, recognition=None) -> ReferencePoint | None:
         footprint = ground_footprint(transform_points(T_w1, features.points_cam))
+        features = _thinned(features, self.config.point_max_features)
         if footprint is None:
             return None
         T_w1_plane, xy = footprint
@@ -387,7 +401,15 @@ def _frame_features(feats: StereoFeatures) -> FrameFeatures | None:
     return FrameFeatures(feats.keypoints[ok], feats.descriptors[ok], feats.points_cam[ok])
 
 
-def _hull(xy: np.ndarray) -> shapely.Polygon | None:
-    """Convex hull of 2D points, None when it has no area."""
+def _thinned(features: FrameFeatures, n: int) -> FrameFeatures:
+    """At most ``n`` features, evenly through the front end's order (which spans image and scales)."""
+    if len(features) <= n:
+        return features
+    keep = np.linspace(0, len(features) - 1, n).round().astype(int)
+    return FrameFeatures(features.keypoints[keep], features.descriptors[keep], features.points_cam[keep])
+
+
+def _polygon(xy: np.ndarray) -> shapely.Polygon | None:
+    """Convex hull of 2D points (an outline), None when it has no area."""
     hull = shapely.MultiPoint(np.asarray(xy)).convex_hull
     return hull if hull.geom_type == "Polygon" and hull.area > 0 else None
