@@ -101,12 +101,14 @@ def test_kitti_even_frames_survey_odd_frames_inspect(tmp_path):
     ds = open_dataset(shared_path("kitti-odometry-06-0000-0050"))
     gt = ds.ground_truth.poses
     store = NetworkStore.create(tmp_path / "kitti.sqlite")
-    survey = Navigator(
-        store, ds.camera, None, "even", "survey", None, NavigatorConfig(recognition_every=10**9)
-    )
+    # a car covers 1.8 m between even frames: its survey forms PR1s over 12 m, not the AUV's 6
+    even = NavigatorConfig(recognition_every=10**9, survey_pr1_distance_m=12.0)
+    survey = Navigator(store, ds.camera, None, "even", "survey", None, even)
     for i in range(0, len(ds), 2):
         survey.process(ds[i])
-    every_reference = NavigatorConfig(recognition_every=10**9, only_gainful_references=False)
+    every_reference = NavigatorConfig(
+        recognition_every=10**9, survey_pr1_distance_m=12.0, only_gainful_references=False
+    )
     inspect = Navigator(store, ds.camera, None, "odd", "inspection", None, every_reference)
     odd = list(range(1, len(ds), 2))
     for i in odd:

@@ -44,7 +44,7 @@ class NavigatorConfig:
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
     drift_per_m: float = 0.01  # predicted sigma growth per metre flown since the last reference
     reference_sigma_m: float = 0.01  # sigma a registration adds to its reference point's
-    survey_pr1_distance_m: float = 12.0  # the survey forms PR1s on its first metres only
+    survey_pr1_distance_m: float = 6.0  # the survey forms PR1s on its first metres only (accurate)
     pr1_spacing_m: float = 1.0  # footprints overlapping along the path
     inspection_pr1_max_sigma_m: float = 0.04  # later runs add PR1s where they are this accurate
     reference_every: int = 1  # positions between referencing attempts
