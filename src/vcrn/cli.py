@@ -6,7 +6,7 @@ import sys
 
 import typer
 
-from vcrn.commands import navigate, network, odometry, recognize, simulate
+from vcrn.commands import demo, evaluate, navigate, network, odometry, recognize, simulate
 from vcrn.errors import InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True)
@@ -17,7 +17,7 @@ def _root() -> None:
     """vcrn: AUV navigation from stereo video with a virtual coordinate reference network."""
 
 
-for module in (odometry, simulate, recognize, navigate, network):
+for module in (demo, odometry, simulate, recognize, navigate, network, evaluate):
     module.register(app)
 
 
