@@ -1,6 +1,11 @@
 """Stereo VO speed: median ms per processed position at step 1, single thread, frames decoded
 beforehand; beside it the floor (OpenCV ORB-2000 detectAndCompute on both images) and the ratio.
 
+Each figure is given as process CPU time and as wall time: on a shared machine the wall time
+carries the other processes' load, the CPU time much less. The first position (it only starts
+the map) is left out, and the numba kernels are compiled (or loaded from their cache) before
+timing starts.
+
     .venv/bin/python benchmarks/bench_odometry.py [--frames N]
 """
 
@@ -26,24 +31,31 @@ def bench(name: str, dataset: StereoDataset, frames: int) -> None:
     pairs = [dataset[i] for i in range(n)]
     decode_ms = (time.perf_counter() - t0) * 1000 / n
     orb = cv2.ORB_create(nfeatures=2000)
-    floor = []
+    floor_cpu, floor_wall = [], []
     for f in pairs:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         orb.detectAndCompute(f.left, None)
         orb.detectAndCompute(f.right, None)
-        floor.append((time.perf_counter() - t) * 1000)
+        floor_wall.append((time.perf_counter() - t) * 1000)
+        floor_cpu.append((time.process_time() - c) * 1000)
+    warm_up = StereoOdometry(dataset.camera)  # compiles or loads the numba kernels
+    for f in pairs[:2]:
+        warm_up.process(f.index, f.timestamp, f.left, f.right)
     vo = StereoOdometry(dataset.camera)
-    total = []
+    vo_cpu, vo_wall = [], []
     for f in pairs:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         vo.process(f.index, f.timestamp, f.left, f.right)
-        total.append((time.perf_counter() - t) * 1000)
-    vo_ms, floor_ms = float(np.median(total[1:])), float(np.median(floor))
-    print(
-        f"{name}: {n} positions {dataset.camera.width}x{dataset.camera.height}, "
-        f"decode {decode_ms:.1f} ms/pair (not counted), VO median {vo_ms:.1f} ms/position, "
-        f"floor ORB-2000 x2 {floor_ms:.1f} ms, ratio {vo_ms / floor_ms:.2f}"
-    )
+        vo_wall.append((time.perf_counter() - t) * 1000)
+        vo_cpu.append((time.process_time() - c) * 1000)
+    size = f"{dataset.camera.width}x{dataset.camera.height}"
+    print(f"{name}: {n} positions {size}, decode {decode_ms:.1f} ms/pair (not counted)")
+    for kind, vo_ms, floor_ms in (("CPU", vo_cpu, floor_cpu), ("wall", vo_wall, floor_wall)):
+        vo_median, floor_median = float(np.median(vo_ms[1:])), float(np.median(floor_ms))
+        print(
+            f"  {kind:4s}: VO median {vo_median:.1f} ms/position, floor ORB-2000 x2 {floor_median:.1f} ms, "
+            f"ratio {vo_median / floor_median:.2f}"
+        )
 
 
 def main() -> None:

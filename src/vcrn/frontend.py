@@ -11,8 +11,11 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit, types
+from numba.extending import intrinsic
 from scipy.spatial import cKDTree
 
+from vcrn.block_match import block_match_rows
 from vcrn.camera import StereoCamera
 
 
@@ -71,47 +74,105 @@ def pairs_in_windows(
     nq = len(query_xy)
     if nq == 0 or len(train_xy) == 0:
         return np.empty(0, np.intp), np.empty(0, np.intp)
-    rx = np.broadcast_to(np.asarray(rx, dtype=float), (nq,))
-    ry = np.broadcast_to(np.asarray(ry, dtype=float), (nq,))
+    rx = np.ascontiguousarray(np.broadcast_to(np.asarray(rx, dtype=float), (nq,)))
+    ry = np.ascontiguousarray(np.broadcast_to(np.asarray(ry, dtype=float), (nq,)))
     cell_x, cell_y = max(rx.max(), 1e-6), max(ry.max(), 1e-6)
+    # one dtype for both point sets: what numpy promotes their differences to anyway
+    dtype = np.result_type(query_xy, train_xy)
+    query_xy = np.ascontiguousarray(query_xy, dtype)
+    train_xy = np.ascontiguousarray(train_xy, dtype)
     origin = np.minimum(query_xy.min(axis=0), train_xy.min(axis=0)) - 1.0
     tcx = ((train_xy[:, 0] - origin[0]) // cell_x).astype(np.int64)
     tcy = ((train_xy[:, 1] - origin[1]) // cell_y).astype(np.int64)
-    ncols = int(max(tcx.max(), ((query_xy[:, 0] - origin[0]) // cell_x).max())) + 3
-    keys = tcy * ncols + tcx
-    order = np.argsort(keys, kind="stable")
-    sorted_keys = keys[order]
     qcx = ((query_xy[:, 0] - origin[0]) // cell_x).astype(np.int64)
     qcy = ((query_xy[:, 1] - origin[1]) // cell_y).astype(np.int64)
-    q_parts, t_parts = [], []
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            k = (qcy + dy) * ncols + (qcx + dx)
-            lo = np.searchsorted(sorted_keys, k, side="left")
-            hi = np.searchsorted(sorted_keys, k, side="right")
-            counts = hi - lo
-            total = int(counts.sum())
-            if total == 0:
-                continue
-            q = np.repeat(np.arange(nq), counts)
-            starts = np.repeat(lo - np.cumsum(counts) + counts, counts)
-            t = order[starts + np.arange(total)]
-            q_parts.append(q)
-            t_parts.append(t)
-    if not q_parts:
-        return np.empty(0, np.intp), np.empty(0, np.intp)
-    q = np.concatenate(q_parts)
-    t = np.concatenate(t_parts)
-    keep = (np.abs(train_xy[t, 0] - query_xy[q, 0]) <= rx[q]) & (
-        np.abs(train_xy[t, 1] - query_xy[q, 1]) <= ry[q]
+    ncols = int(max(tcx.max(), qcx.max())) + 3
+    train_keys = tcy * ncols + tcx
+    query_keys = qcy * ncols + qcx
+    order = np.argsort(train_keys, kind="stable")
+    return _pairs_in_cells(
+        query_xy,
+        train_xy,
+        rx,
+        ry,
+        query_keys,
+        np.argsort(query_keys, kind="stable"),
+        train_keys[order],
+        order,
+        ncols,
     )
-    return q[keep], t[keep]
 
 
-def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise Hamming distance of two (N, 32) uint8 descriptor arrays (compared as 4 uint64)."""
-    x = np.ascontiguousarray(a).view(np.uint64) ^ np.ascontiguousarray(b).view(np.uint64)
-    return np.bitwise_count(x).sum(axis=1, dtype=np.int32)
+@njit(cache=True)
+def _pairs_in_cells(query_xy, train_xy, rx, ry, query_keys, query_order, sorted_keys, order, ncols):
+    """``pairs_in_windows`` from the grid cells' keys: pairs grouped by neighbour cell (row-major
+    from the upper left), then by query, then by train index."""
+    nq, nt = len(query_xy), len(train_xy)
+    # each query's range of train points in each neighbour cell, by a merge of the sorted keys
+    lo = np.empty((9, nq), np.int64)
+    hi = np.empty((9, nq), np.int64)
+    total = 0
+    for cell in range(9):
+        offset = (cell // 3 - 1) * ncols + cell % 3 - 1
+        j = 0
+        for q in query_order:
+            key = query_keys[q] + offset
+            while j < nt and sorted_keys[j] < key:
+                j += 1
+            end = j
+            while end < nt and sorted_keys[end] == key:
+                end += 1
+            lo[cell, q], hi[cell, q] = j, end
+            total += end - j
+    q_out = np.empty(total, np.intp)
+    t_out = np.empty(total, np.intp)
+    n = 0
+    for cell in range(9):
+        for q in range(nq):
+            for s in range(lo[cell, q], hi[cell, q]):
+                t = order[s]
+                near_x = abs(train_xy[t, 0] - query_xy[q, 0]) <= rx[q]
+                if near_x and abs(train_xy[t, 1] - query_xy[q, 1]) <= ry[q]:
+                    q_out[n] = q
+                    t_out[n] = t
+                    n += 1
+    return q_out[:n], t_out[:n]
+
+
+def hamming(
+    a: np.ndarray, b: np.ndarray, rows_a: np.ndarray | None = None, rows_b: np.ndarray | None = None
+) -> np.ndarray:
+    """Hamming distances of (N, 32) uint8 descriptors: ``a[rows_a[i]]`` to ``b[rows_b[i]]``, or
+    row by row of two equally long arrays when no rows are given (int32)."""
+    words_a = np.ascontiguousarray(a).view(np.uint64)
+    words_b = np.ascontiguousarray(b).view(np.uint64)
+    if rows_a is None or rows_b is None:
+        if len(words_a) != len(words_b):
+            raise ValueError(f"hamming: {len(words_a)} and {len(words_b)} descriptors, no rows given")
+        rows_a = rows_b = np.arange(len(words_a))
+    return _hamming_rows(words_a, words_b, np.asarray(rows_a, np.intp), np.asarray(rows_b, np.intp))
+
+
+@intrinsic
+def _popcount(typingctx, x):
+    """Number of set bits of a uint64 (LLVM's ctpop: one instruction on current CPUs)."""
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return types.uint64(types.uint64), codegen
+
+
+@njit(cache=True)
+def _hamming_rows(words_a, words_b, rows_a, rows_b):
+    """Set bits of ``words_a[rows_a[i]] ^ words_b[rows_b[i]]`` for each i."""
+    out = np.empty(len(rows_a), np.int32)
+    for i in range(len(rows_a)):
+        total = 0
+        for w in range(words_a.shape[1]):
+            total += _popcount(words_a[rows_a[i], w] ^ words_b[rows_b[i], w])
+        out[i] = total
+    return out
 
 
 def best_per_query(
@@ -133,24 +194,44 @@ def best_per_query(
         empty = np.empty(0, np.intp)
         return empty, empty, np.empty(0, cost.dtype)
     cost = cost.astype(np.int64)
-    span = int(cost.max()) + 1
-    order = np.argsort(q.astype(np.int64) * span + cost, kind="stable")
-    q, t, cost = q[order], t[order], cost[order]
-    first = np.r_[True, q[1:] != q[:-1]]
-    starts = np.flatnonzero(first)
-    if ratio < 1.0 and train_xy is not None:
-        group = np.cumsum(first) - 1
-        limit = distinct_px[q] if np.ndim(distinct_px) else distinct_px
-        far = np.linalg.norm(train_xy[t] - train_xy[t[starts]][group], axis=1) > limit
-        rival = np.minimum.reduceat(np.where(far, cost, np.iinfo(np.int64).max // 4), starts)
-        first[starts[cost[starts] >= ratio * rival]] = False
-    q, t, cost = q[first], t[first], cost[first]
-    if len(q) == 0:
-        return q, t, cost
-    order = np.argsort(t.astype(np.int64) * span + cost, kind="stable")
-    q, t, cost = q[order], t[order], cost[order]
-    first = np.r_[True, t[1:] != t[:-1]]
-    return q[first], t[first], cost[first]
+    use_ratio = ratio < 1.0 and train_xy is not None
+    limit = np.asarray(distinct_px, dtype=float)
+    if limit.ndim == 0:
+        limit = np.full(int(q.max()) + 1, limit)
+    xy = train_xy if use_ratio else np.zeros((int(t.max()) + 1, 2))
+    return _best_per_query(q, t, cost, xy, ratio if use_ratio else 1.0, limit, use_ratio)
+
+
+@njit(cache=True)
+def _best_per_query(q, t, cost, train_xy, ratio, limit, use_ratio):
+    """``best_per_query`` in one pass per stage: among equal costs the earlier pair wins, and among
+    queries of equal cost for one train index the lower query index; output sorted by train."""
+    nq, nt = q.max() + 1, t.max() + 1
+    best_t = np.full(nq, -1, np.intp)
+    best_cost = np.zeros(nq, np.int64)
+    for i in range(len(q)):
+        if best_t[q[i]] < 0 or cost[i] < best_cost[q[i]]:
+            best_t[q[i]] = t[i]
+            best_cost[q[i]] = cost[i]
+    if use_ratio:
+        rival = np.full(nq, np.iinfo(np.int64).max // 4, np.int64)
+        for i in range(len(q)):
+            b = best_t[q[i]]
+            dx = train_xy[t[i], 0] - train_xy[b, 0]
+            dy = train_xy[t[i], 1] - train_xy[b, 1]
+            if np.sqrt(dx * dx + dy * dy) > limit[q[i]]:
+                rival[q[i]] = min(rival[q[i]], cost[i])
+        for j in range(nq):
+            if best_t[j] >= 0 and best_cost[j] >= ratio * rival[j]:
+                best_t[j] = -1
+    owner = np.full(nt, -1, np.intp)
+    for j in range(nq):
+        b = best_t[j]
+        if b >= 0 and (owner[b] < 0 or best_cost[j] < best_cost[owner[b]]):
+            owner[b] = j
+    keep = np.flatnonzero(owner >= 0)
+    q_out = owner[keep]
+    return q_out, keep.astype(np.intp), best_cost[q_out]
 
 
 class StereoFrontend:
@@ -176,7 +257,7 @@ class StereoFrontend:
         octaves = np.array([k.octave for k in keypoints], dtype=int)
         # OpenCV scales level coordinates by s; the pixel-centre convention puts the level pixel
         # centre at (x + 0.5) s - 0.5, so without this every level > 0 is off by (s - 1) / 2 px
-        xy = np.array([k.pt for k in keypoints], dtype=np.float32)
+        xy = cv2.KeyPoint_convert(keypoints).reshape(-1, 2)
         xy += (0.5 * (self.level_scale[octaves] - 1.0)).astype(np.float32)[:, None]
         return xy, octaves, descriptors
 
@@ -216,7 +297,7 @@ class StereoFrontend:
             t_parts.append(ti[t])
         q, t = np.concatenate(q_parts), np.concatenate(t_parts)
         q, t = q[kl[q, 0] >= kr[t, 0]], t[kl[q, 0] >= kr[t, 0]]
-        cost = hamming(dl[q], dr[t])
+        cost = hamming(dl, dr, q, t)
         q, t, cost = best_per_query(q, t, cost, kr, c.stereo_ratio, 2.0 * scale)
         good = cost <= c.max_hamming
         q, t = q[good], t[good]
@@ -247,7 +328,9 @@ class StereoFrontend:
         """Add left keypoints without a right ORB match, their disparity guessed from the median
         of their nearest matched neighbours (the right detector misses many corners)."""
         k = self.config.densify_neighbours
-        unmatched = np.setdiff1d(np.arange(len(kl)), q)
+        is_unmatched = np.ones(len(kl), bool)
+        is_unmatched[q] = False
+        unmatched = np.flatnonzero(is_unmatched)
         if len(unmatched) == 0:
             return q, x_right
         _, nn = cKDTree(kl[q]).query(kl[unmatched], k=k)
@@ -255,131 +338,6 @@ class StereoFrontend:
         q_all = np.concatenate([q, unmatched])
         x_all = np.concatenate([x_right, kl[unmatched, 0] - d_guess]).astype(np.float32)
         return q_all, x_all
-
-
-def block_match_rows(
-    left: np.ndarray,
-    right: np.ndarray,
-    uv_left: np.ndarray,
-    x_right_guess: np.ndarray,
-    radius: int,
-    window: int,
-    side_window: int,
-    side_offset: int,
-    max_side_disagreement: float,
-    max_side_slope: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sub-pixel disparity by zero-mean SSD block matching along the rectified row.
-
-    Each left window is compared with the right image at integer shifts within ``radius`` of
-    the guess; a parabola through the minimum gives the sub-pixel disparity. Four small windows
-    beside it (``side_offset`` px left, right, above, below) check the surface: on a slanted
-    plane opposite sides differ symmetrically (their mean equals the centre's disparity), at a
-    depth edge one side jumps and the point is a silhouette that moves with the viewpoint. A
-    parabola across the rows at the best shift gives the vertical offset ``dy``
-    (zero for a well rectified pair). All windows are masks over one region, so the costs of
-    every shift come from three batched matrix products.
-
-    Returns ``(disparity, dy, ok)`` per point.
-    """
-    n = len(uv_left)
-    h = max(window // 2, side_offset + side_window // 2)
-    size = 2 * h + 1
-    H, W = left.shape
-    finite = np.isfinite(x_right_guess)
-    xi = np.rint(uv_left[:, 0]).astype(np.int64)
-    yi = np.rint(uv_left[:, 1]).astype(np.int64)
-    xr = np.rint(np.where(finite, x_right_guess, 0.0)).astype(np.int64)
-    ok = finite & (yi - h - 1 >= 0) & (yi + h + 1 < H) & (xi - h >= 0) & (xi + h < W)
-    ok &= (xr - radius - h >= 0) & (xr + radius + h < W)
-    d = np.full(n, np.nan, np.float32)
-    dy = np.full(n, np.nan, np.float32)
-    idx = np.flatnonzero(ok)
-    if len(idx) == 0:
-        return d, dy, ok
-    boxes = _window_boxes(size, window, side_window, side_offset)
-    off = np.arange(-h, h + 1)
-    L = left[yi[idx, None, None] + off[None, :, None], xi[idx, None, None] + off[None, None, :]]
-    L = L.astype(np.float32)
-    rows = np.arange(-h - 1, h + 2)
-    cols = np.arange(-radius - h, radius + h + 1)
-    strip = right[yi[idx, None, None] + rows[None, :, None], xr[idx, None, None] + cols[None, None, :]]
-    strip = strip.astype(np.float32)
-    cand = np.lib.stride_tricks.sliding_window_view(strip[:, 1:-1, :], size, axis=2).transpose(0, 2, 1, 3)
-    area = np.array([(y1 - y0) * (x1 - x0) for y0, y1, x0, x1 in boxes], np.float32)
-    sum_L = _box_sums(L, boxes)  # (m, 5)
-    sum_L2 = _box_sums(L * L, boxes)
-    sum_R = _box_sums(cand, boxes)  # (m, K, 5)
-    sum_R2 = _box_sums(cand * cand, boxes)
-    sum_LR = _box_sums(cand * L[:, None], boxes)
-    # zero-mean SSD over each window: both variances minus twice the covariance
-    ssd = (sum_L2 - sum_L**2 / area)[:, None, :] + sum_R2 - sum_R**2 / area
-    ssd -= 2.0 * (sum_LR - sum_L[:, None, :] * sum_R / area)
-    best, sub, agree = _parabola_min(ssd[:, :, 0])
-    side = []
-    for j in range(1, len(boxes)):
-        b, s_, inside = _parabola_min(ssd[:, :, j])
-        agree &= inside
-        side.append(b + s_ - best - sub)
-    # on a slanted surface opposite sides differ symmetrically; at a depth edge one side jumps
-    for a, b in ((side[0], side[1]), (side[2], side[3])):
-        agree &= np.abs(0.5 * (a + b)) <= max_side_disagreement
-        agree &= np.maximum(np.abs(a), np.abs(b)) <= max_side_slope
-    # vertical offset: the main window's cost one row up and one row down at the best shift
-    rr = np.arange(len(idx))
-    y0, y1, x0, x1 = boxes[0]
-    at_best = np.lib.stride_tricks.sliding_window_view(strip, size, axis=2)[rr, :, best, :]
-    main_L = L[:, y0:y1, x0:x1]
-    main_L = main_L - main_L.mean(axis=(1, 2), keepdims=True)
-    centre = ssd[rr, best, 0]
-    vert = []
-    for r0 in (0, 2):
-        patch = at_best[:, r0 + y0 : r0 + y1, x0:x1]
-        vert.append(((main_L - (patch - patch.mean(axis=(1, 2), keepdims=True))) ** 2).sum(axis=(1, 2)))
-    denom = vert[0] - 2 * centre + vert[1]
-    v_ok = denom > 0
-    dy_sub = np.where(v_ok, 0.5 * (vert[0] - vert[1]) / np.where(v_ok, denom, 1.0), 0.0)
-    x_match = xr[idx] - radius + best + sub
-    d[idx] = (uv_left[idx, 0] - x_match).astype(np.float32)
-    dy[idx] = dy_sub.astype(np.float32)
-    ok[idx] = agree & v_ok
-    return d, dy, ok
-
-
-def _box_sums(images: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> np.ndarray:
-    """Sums of ``images[..., y0:y1, x0:x1]`` for each box (y0, y1, x0, x1): shape (..., B)."""
-    return np.stack([images[..., y0:y1, x0:x1].sum(axis=(-2, -1)) for y0, y1, x0, x1 in boxes], axis=-1)
-
-
-def _window_boxes(
-    size: int, window: int, side_window: int, side_offset: int
-) -> list[tuple[int, int, int, int]]:
-    """The main window and the four side windows as (y0, y1, x0, x1) inside a ``size`` square."""
-    c = size // 2
-    out = []
-    for dx, dy, w in (
-        (0, 0, window),
-        (-side_offset, 0, side_window),
-        (side_offset, 0, side_window),
-        (0, -side_offset, side_window),
-        (0, side_offset, side_window),
-    ):
-        r = w // 2
-        out.append((c + dy - r, c + dy + r + 1, c + dx - r, c + dx + r + 1))
-    return out
-
-
-def _parabola_min(costs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Integer argmin per row, sub-pixel offset by a parabola, and whether it is interior."""
-    best = np.argmin(costs, axis=1)
-    inside = (best > 0) & (best < costs.shape[1] - 1)
-    b = np.clip(best, 1, costs.shape[1] - 2)
-    r = np.arange(len(costs))
-    c0, c1, c2 = costs[r, b - 1], costs[r, b], costs[r, b + 1]
-    denom = c0 - 2 * c1 + c2
-    inside &= denom > 0
-    sub = np.where(inside, 0.5 * (c0 - c2) / np.where(denom > 0, denom, 1.0), 0.0)
-    return best, sub, inside
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:

@@ -29,6 +29,13 @@ from vcrn.frontend import (
     pairs_in_windows,
     to_gray,
 )
+from vcrn.gauss_newton import (
+    inverse_3x3,
+    landmark_steps,
+    normal_equations,
+    reduced_system,
+    stereo_residuals,
+)
 from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
 from vcrn.trajectory import Trajectory
 
@@ -219,7 +226,7 @@ class StereoOdometry:
         )
         front, uv = front[inside], uv[inside]
         q, t = pairs_in_windows(uv, feats.keypoints.astype(float), radius, radius)
-        cost = hamming(self.map.descriptors[front[q]], feats.descriptors[t])
+        cost = hamming(self.map.descriptors, feats.descriptors, front[q], t)
         q, t, cost = best_per_query(q, t, cost, feats.keypoints, c.match_ratio, 3.0)
         good = cost <= c.max_hamming
         return front[q[good]], t[good]
@@ -294,7 +301,7 @@ class StereoOdometry:
         c, cam = self.config, self.camera
         n = len(ft)
         mu = self.map.position[lm]
-        info_prior = np.linalg.inv(self.map.cov[lm])
+        info_prior = inverse_3x3(self.map.cov[lm])
         sigma = self.frontend.level_scale[feats.octaves[ft]]
         uv = uv.astype(float)
         disp = feats.disparity[ft].astype(float)
@@ -306,19 +313,7 @@ class StereoOdometry:
         T, p_w = T_cam_w, mu.copy()
         H_pp = info_prior
         for it in range(c.refine_iterations + 1):
-            R = T[:3, :3]
-            p = p_w @ R.T + T[:3, 3]
-            z = np.maximum(p[:, 2], 1e-6)
-            iz = 1.0 / z
-            pred = np.column_stack(
-                [
-                    cam.fx * p[:, 0] * iz + cam.cx,
-                    cam.fy * p[:, 1] * iz + cam.cy,
-                    cam.fx * (p[:, 0] - cam.baseline) * iz + cam.cx,
-                ]
-            )
-            r = (meas - pred) * scale
-            err2 = (r**2).sum(axis=1)
+            p, r, err2 = stereo_residuals(p_w, T, meas, scale, cam.fx, cam.fy, cam.cx, cam.cy, cam.baseline)
             front = p[:, 2] > 0.05
             inl = (err2 < chi2_limit) & front
             if it == c.refine_iterations:
@@ -329,42 +324,21 @@ class StereoOdometry:
             else:  # Tukey: matches far off the converging pose stop pulling at all
                 w = np.clip(1.0 - (e / c.tukey_sigma) ** 2, 0.0, None) ** 2
             w = w * front
-            J = np.zeros((n, 3, 3))
-            J[:, 0, 0] = cam.fx * iz
-            J[:, 0, 2] = -cam.fx * p[:, 0] * iz**2
-            J[:, 1, 1] = cam.fy * iz
-            J[:, 1, 2] = -cam.fy * p[:, 1] * iz**2
-            J[:, 2, 0] = cam.fx * iz
-            J[:, 2, 2] = -cam.fx * (p[:, 0] - cam.baseline) * iz**2
-            J *= scale[:, :, None]
-            skew = np.zeros((n, 3, 3))
-            skew[:, 0, 1], skew[:, 0, 2] = -p[:, 2], p[:, 1]
-            skew[:, 1, 0], skew[:, 1, 2] = p[:, 2], -p[:, 0]
-            skew[:, 2, 0], skew[:, 2, 1] = -p[:, 1], p[:, 0]
-            # d p_cam / d (rho, phi) = [I, -[p]x];  d p_cam / d p_w = R
-            Jc = np.concatenate([J, -np.einsum("nij,njk->nik", J, skew)], axis=2)
-            Jp = J @ R
-            Jcw = Jc * w[:, None, None]
-            Jpw = Jp * w[:, None, None]
-            H_cc = np.einsum("nij,nik->jk", Jcw, Jc)
-            H_cp = np.einsum("nij,nik->njk", Jcw, Jp)
-            H_pp = np.einsum("nij,nik->njk", Jpw, Jp) + info_prior
-            b_c = np.einsum("nij,ni->j", Jcw, r)
-            b_p = np.einsum("nij,ni->nj", Jpw, r) - np.einsum("nij,nj->ni", info_prior, p_w - mu)
-            H_pp_inv = np.linalg.inv(H_pp)
-            K = np.einsum("nij,njk->nik", H_cp, H_pp_inv)
-            S = H_cc - np.einsum("nij,nkj->ik", K, H_cp)
-            b = b_c - np.einsum("nij,nj->i", K, b_p)
+            H_cc, b_c, H_cp, H_pp, b_p = normal_equations(
+                p, T[:3, :3].copy(), r, w, scale, info_prior, p_w - mu, cam.fx, cam.fy, cam.baseline
+            )
+            H_pp_inv = inverse_3x3(H_pp)
+            S, b = reduced_system(H_cc, b_c, H_cp, H_pp_inv, b_p)
             try:
                 xi = np.linalg.solve(S, b)
             except np.linalg.LinAlgError:
                 break
-            dp = np.einsum("nij,nj->ni", H_pp_inv, b_p - np.einsum("nji,j->ni", H_cp, xi))
+            dp = landmark_steps(H_cp, H_pp_inv, b_p, xi)
             T = make_T(exp_so3(xi[3:]), xi[:3]) @ T
             p_w = p_w + dp
             if np.linalg.norm(xi) < 1e-10:
                 break
-        return T, inl, p_w, np.linalg.inv(H_pp)
+        return T, inl, p_w, inverse_3x3(H_pp)
 
     def _update_map(self, feats: StereoFeatures, T_w_cam: np.ndarray, ft: np.ndarray, reset: bool) -> None:
         """Start landmarks at the current frame's stereo points that matched no landmark."""
