@@ -3,7 +3,7 @@
 Single thread (BLAS, OpenCV and small_gicp limited to one). Frames: the warped-texture plane
 (640x480, the front end's 2000 ORB features), the reference straight down at 3 m, current views
 up to 1.5 m away and 30 deg turned. Prints per pose the error against the ground truth and the
-median cost over repeats, without a prior (all-pairs matching, the start link or a first
+median CPU cost over repeats, without a prior (all-pairs matching, the start link or a first
 reference after drift) and with a prior off by 15 cm and 3 deg (matching by projection, the
 navigator's usual case). Then it compares the refinement register uses (weighted least squares on
 the descriptor correspondences) with small_gicp's GICP and point-to-plane ICP between the two
@@ -55,11 +55,13 @@ def errors(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
 
 
 def median_ms(fn, repeats: int) -> float:
+    """Median CPU time of ``fn`` in ms (process time: the machine is shared)."""
+    fn()  # the first call loads the compiled numba kernels
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.process_time()
         fn()
-        times.append((time.perf_counter() - start) * 1000.0)
+        times.append((time.process_time() - start) * 1000.0)
     return float(np.median(times))
 
 
@@ -115,7 +117,7 @@ def main() -> None:
             f"{icp['PLANE_ICP'][0] * 100:>8.2f}/{icp['PLANE_ICP'][1]:<5.3f}"
         )
     print(
-        f"median ms per registration, no prior: {np.median(no_prior):.1f}; "
+        f"median CPU ms per registration, no prior: {np.median(no_prior):.1f}; "
         f"with prior: {np.median(with_prior):.1f}"
     )
     for name, pick in (

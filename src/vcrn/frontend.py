@@ -154,7 +154,7 @@ def hamming(
 
 
 @intrinsic
-def _popcount(typingctx, x):
+def popcount64(typingctx, x):
     """Number of set bits of a uint64 (LLVM's ctpop: one instruction on current CPUs)."""
 
     def codegen(context, builder, signature, args):
@@ -170,7 +170,7 @@ def _hamming_rows(words_a, words_b, rows_a, rows_b):
     for i in range(len(rows_a)):
         total = 0
         for w in range(words_a.shape[1]):
-            total += _popcount(words_a[rows_a[i], w] ^ words_b[rows_b[i], w])
+            total += popcount64(words_a[rows_a[i], w] ^ words_b[rows_b[i], w])
         out[i] = total
     return out
 

@@ -38,9 +38,8 @@ from scipy.spatial import cKDTree
 
 from vcrn.camera import StereoCamera
 from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points, umeyama
+from vcrn.registration_kernels import all_pairs_nearest, descriptor_words, windowed_costs
 
-DESCRIPTOR_BITS = 256
-_MATCH_CHUNK_ROWS = 256
 _RANSAC_BATCH = 50
 
 
@@ -315,42 +314,20 @@ def match_all_pairs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Mutual nearest neighbours over all descriptor pairs, with Lowe's ratio test.
 
-    Hamming distances come from one matrix product of the descriptors' bits as +-1
-    (``hamming = (256 - a.b) / 2``), in row blocks so each block stays in cache: about three
-    times faster than OpenCV's brute-force matcher here. Returns (query, train) index arrays.
+    Hamming distances come from a numba kernel over the descriptors' uint64 words (XOR and
+    popcount), one pass over the pairs for the row and column minima. Returns (query, train)
+    index arrays.
     """
-    A = _signed_bits(desc_query)
-    B = _signed_bits(desc_train)
-    n, m = len(A), len(B)
-    best_t = np.empty(n, np.intp)
-    best = np.empty(n, np.float32)
-    second = np.full(n, -np.inf, np.float32)
-    col_best = np.full(m, -np.inf, np.float32)
-    col_arg = np.zeros(m, np.intp)
-    cols = np.arange(m)
-    for s in range(0, n, _MATCH_CHUNK_ROWS):
-        G = A[s : s + _MATCH_CHUNK_ROWS] @ B.T  # agreement = 256 - 2 hamming
-        r = np.arange(len(G))
-        bt = G.argmax(axis=1)
-        best_t[s : s + len(G)] = bt
-        best[s : s + len(G)] = G[r, bt]
-        if m > 1:
-            G[r, bt] = -np.inf
-            second[s : s + len(G)] = G.max(axis=1)
-            G[r, bt] = best[s : s + len(G)]
-        ca = G.argmax(axis=0)
-        cb = G[ca, cols]
-        better = cb > col_best
-        col_best[better] = cb[better]
-        col_arg[better] = ca[better] + s
-    d1 = (DESCRIPTOR_BITS - best) / 2
-    d2 = (DESCRIPTOR_BITS - second) / 2
+    if len(desc_query) == 0 or len(desc_train) == 0:
+        return np.empty(0, np.intp), np.empty(0, np.intp)
+    best_t, best, second, col_arg = all_pairs_nearest(
+        descriptor_words(desc_query), descriptor_words(desc_train)
+    )
+    d1 = best.astype(np.float32)
+    d2 = np.where(second < 0, np.inf, second).astype(np.float32)
+    n = len(best_t)
     q = np.flatnonzero((col_arg[best_t] == np.arange(n)) & (d1 <= max_hamming) & (d1 < ratio * d2))
     return q, best_t[q]
-
-
-def _signed_bits(descriptors: np.ndarray) -> np.ndarray:
-    return np.unpackbits(descriptors, axis=1).astype(np.float32) * 2.0 - 1.0
 
 
 def match_near_prior(
@@ -376,20 +353,20 @@ def match_near_prior(
     t = t.reshape(len(front), k)
     found = t < len(ref.keypoints)
     t = np.where(found, t, 0)
-    cost = np.bitwise_count(cur.descriptors[front][:, None, :] ^ ref.descriptors[t]).sum(
-        axis=2, dtype=np.int32
+    best, d1, rival = windowed_costs(
+        descriptor_words(cur.descriptors[front]),
+        descriptor_words(ref.descriptors),
+        t,
+        found,
+        ref.keypoints,
+        c.distinct_px,
     )
-    cost[~found] = DESCRIPTOR_BITS + 1
-    rows = np.arange(len(front))
-    best = cost.argmin(axis=1)
-    t_best = t[rows, best]
-    far = np.linalg.norm(ref.keypoints[t] - ref.keypoints[t_best][:, None, :], axis=2) > c.distinct_px
-    rival = np.where(far, cost, DESCRIPTOR_BITS + 1).min(axis=1)
-    d1 = cost[rows, best]
+    t_best = t[np.arange(len(front)), best]
     keep = np.flatnonzero((d1 <= c.max_hamming) & (d1 < c.match_ratio * rival))
     # one current point per reference feature: the cheapest
     order = keep[np.lexsort((d1[keep], t_best[keep]))]
-    first = np.r_[True, t_best[order][1:] != t_best[order][:-1]]
+    first = np.ones(len(order), bool)  # also right for no match at all
+    first[1:] = t_best[order][1:] != t_best[order][:-1]
     order = order[first]
     return front[order], t_best[order]
 
