@@ -80,6 +80,7 @@ def real_point(frontend, camera, frame, T_w1_cam, run_id: int) -> ReferencePoint
     ok = feats.has_depth
     features = FrameFeatures(feats.keypoints[ok], feats.descriptors[ok], feats.points_cam[ok])
     T_w1_plane, footprint_xy = ground_footprint(transform_points(T_w1_cam, features.points_cam))
+    features = features.thinned(NavigatorConfig().point_max_features)  # what the navigator keeps
     return ReferencePoint(
         kind="PR1",
         run_id=run_id,

@@ -397,3 +397,21 @@ def test_records_refuse_malformed_values() -> None:
         Run(name="near", kind="inspection", T_w1_w2=np.eye(4), link_method="survey")
     with pytest.raises(ValueError, match="link_point_id"):
         Run(name="far", kind="inspection", T_w1_w2=np.eye(4), link_method="reference-point")
+
+
+def test_thinned_features_keep_whole_rows_spread_over_the_frame() -> None:
+    rng = np.random.default_rng(3)
+    n = 1900
+    features = FrameFeatures(
+        rng.uniform(0, 1200, (n, 2)).astype(np.float32),
+        rng.integers(0, 256, (n, 32), dtype=np.uint8),
+        rng.uniform(-2, 2, (n, 3)).astype(np.float32),
+    )
+    kept = features.thinned(1200)
+    assert len(kept) == 1200
+    rows = {tuple(k): i for i, k in enumerate(features.keypoints.tolist())}
+    index = np.array([rows[tuple(k)] for k in kept.keypoints.tolist()])
+    assert np.all(np.diff(index) > 0) and index[0] == 0 and index[-1] == n - 1  # in order, end to end
+    np.testing.assert_array_equal(kept.descriptors, features.descriptors[index])
+    np.testing.assert_array_equal(kept.points_cam, features.points_cam[index])
+    assert features.thinned(n) is features

@@ -361,7 +361,7 @@ class Navigator:
     # ----------------------------------------------------------------- helpers
     def _point(self, kind, k, frame, T_w1, sigma, features, rough, recognition=None) -> ReferencePoint | None:
         footprint = ground_footprint(transform_points(T_w1, features.points_cam))
-        features = _thinned(features, self.config.point_max_features)
+        features = features.thinned(self.config.point_max_features)
         if footprint is None:
             return None
         T_w1_plane, xy = footprint
@@ -399,14 +399,6 @@ def _frame_features(feats: StereoFeatures) -> FrameFeatures | None:
     if ok.sum() < 3:
         return None
     return FrameFeatures(feats.keypoints[ok], feats.descriptors[ok], feats.points_cam[ok])
-
-
-def _thinned(features: FrameFeatures, n: int) -> FrameFeatures:
-    """At most ``n`` features, evenly through the front end's order (which spans image and scales)."""
-    if len(features) <= n:
-        return features
-    keep = np.linspace(0, len(features) - 1, n).round().astype(int)
-    return FrameFeatures(features.keypoints[keep], features.descriptors[keep], features.points_cam[keep])
 
 
 def _polygon(xy: np.ndarray) -> shapely.Polygon | None:

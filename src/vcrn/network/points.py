@@ -93,6 +93,14 @@ class FrameFeatures:
     def __len__(self) -> int:
         return len(self.keypoints)
 
+    def thinned(self, n: int) -> FrameFeatures:
+        """At most ``n`` features, evenly through the front end's order (which spans the image and
+        the pyramid levels): what a stored point keeps, to bound its size."""
+        if len(self) <= n:
+            return self
+        keep = np.linspace(0, len(self) - 1, n).round().astype(int)
+        return FrameFeatures(self.keypoints[keep], self.descriptors[keep], self.points_cam[keep])
+
 
 @dataclass(frozen=True, eq=False)
 class FilmingParameters:
