@@ -203,12 +203,12 @@ def plot_trajectories(run: RunAssessment, path: Path, scene: SceneGeometry | Non
     fig, ax = plt.subplots(figsize=(width, height), dpi=DPI)
     try:
         if scene is not None and in_sps:
-            from vcrn.sim.overview import _draw_objects, _draw_seafloor
+            from vcrn.sim.overview import draw_objects, draw_seafloor
 
             ex = scene.extent
             box = (max(box[0], ex[0]), min(box[1], ex[1]), max(box[2], ex[2]), min(box[3], ex[3]))
-            _draw_seafloor(ax, scene, box)
-            _draw_objects(ax, scene)
+            draw_seafloor(ax, scene, box)
+            draw_objects(ax, scene)
         for label, p, colour, ls, lw in tracks:
             ax.plot(p[:, 0], p[:, 1], color=colour, ls=ls, lw=lw, label=label, zorder=4)
         _draw_points(ax, run, to_view)

@@ -44,7 +44,8 @@ def _view_box(scene: SceneGeometry, runs: list[RunTrajectory]) -> tuple[float, f
     )
 
 
-def _draw_seafloor(ax: plt.Axes, scene: SceneGeometry, box: tuple[float, float, float, float]) -> None:
+def draw_seafloor(ax: plt.Axes, scene: SceneGeometry, box: tuple[float, float, float, float]) -> None:
+    """The seafloor's relief inside ``box`` (xmin, xmax, ymin, ymax) as a shaded height map."""
     xmin, xmax, ymin, ymax = box
     xs = np.arange(xmin, xmax + 1e-9, GRID_STEP_M)
     ys = np.arange(ymin, ymax + 1e-9, GRID_STEP_M)
@@ -61,7 +62,8 @@ def _draw_seafloor(ax: plt.Axes, scene: SceneGeometry, box: tuple[float, float, 
     ax.imshow(shaded, extent=(xmin, xmax, ymin, ymax), origin="lower", interpolation="bilinear")
 
 
-def _draw_objects(ax: plt.Axes, scene: SceneGeometry) -> None:
+def draw_objects(ax: plt.Axes, scene: SceneGeometry) -> None:
+    """Each SPS object's outline, filled and labelled with its id."""
     for obj in scene.sps_model.objects:
         outline = object_outline(obj)
         if outline.geom_type != "Polygon":
@@ -122,10 +124,10 @@ def write_overview(path: Path, scene: SceneGeometry, camera: StereoCamera, runs:
     xmin, xmax, ymin, ymax = box
     fig, ax = plt.subplots(figsize=(12, 12 * (ymax - ymin) / (xmax - xmin) + 0.8), dpi=120)
     try:
-        _draw_seafloor(ax, scene, box)
+        draw_seafloor(ax, scene, box)
         if runs:
             _draw_initial_cover(ax, scene, camera, runs[0])
-        _draw_objects(ax, scene)
+        draw_objects(ax, scene)
         for i, traj in enumerate(runs):
             offset = (6, 6 - 12 * (i % 3))
             _draw_track(ax, traj, TRACK_COLOURS[i % len(TRACK_COLOURS)], offset)
