@@ -185,39 +185,3 @@ def _parabola_min(costs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     inside &= denom > 0
     sub = np.where(inside, 0.5 * (c0 - c2) / np.where(denom > 0, denom, 1.0), 0.0)
     return best, sub, inside
-
-
-def _box_sums(images: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> np.ndarray:
-    """Sums of ``images[..., y0:y1, x0:x1]`` for each box (y0, y1, x0, x1): shape (..., B)."""
-    return np.stack([images[..., y0:y1, x0:x1].sum(axis=(-2, -1)) for y0, y1, x0, x1 in boxes], axis=-1)
-
-
-def _window_boxes(
-    size: int, window: int, side_window: int, side_offset: int
-) -> list[tuple[int, int, int, int]]:
-    """The main window and the four side windows as (y0, y1, x0, x1) inside a ``size`` square."""
-    c = size // 2
-    out = []
-    for dx, dy, w in (
-        (0, 0, window),
-        (-side_offset, 0, side_window),
-        (side_offset, 0, side_window),
-        (0, -side_offset, side_window),
-        (0, side_offset, side_window),
-    ):
-        r = w // 2
-        out.append((c + dy - r, c + dy + r + 1, c + dx - r, c + dx + r + 1))
-    return out
-
-
-def _parabola_min(costs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Integer argmin per row, sub-pixel offset by a parabola, and whether it is interior."""
-    best = np.argmin(costs, axis=1)
-    inside = (best > 0) & (best < costs.shape[1] - 1)
-    b = np.clip(best, 1, costs.shape[1] - 2)
-    r = np.arange(len(costs))
-    c0, c1, c2 = costs[r, b - 1], costs[r, b], costs[r, b + 1]
-    denom = c0 - 2 * c1 + c2
-    inside &= denom > 0
-    sub = np.where(inside, 0.5 * (c0 - c2) / np.where(denom > 0, denom, 1.0), 0.0)
-    return best, sub, inside
