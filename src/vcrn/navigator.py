@@ -213,9 +213,11 @@ class Navigator:
         if features is None:
             return
         c = self.config
-        current = {kind: self._current_sigma(kind, T_w2) for kind in ("PR1", "PR2")}
-        if not c.only_gainful_references:
-            current = {kind: np.inf for kind in current}
+        kinds = ("PR1", "PR2")
+        if c.only_gainful_references:
+            current = {kind: self._current_sigma(kind, T_w2) for kind in kinds}
+        else:
+            current = dict.fromkeys(kinds, np.inf)
         if all(v < c.reference_min_sigma_m for v in current.values()):
             return
         for pr in self._candidates(k, T_w2, features, rough):
