@@ -89,8 +89,8 @@ class RecognitionParams:
     inlier_px: float = 1.2  # final reprojection gate (px) for inliers under a pose
     tukey_px: float = 2.0  # smallest Tukey scale of the robust pose refinement
     pose_sigma_px: float = 0.5  # image noise per coordinate assumed for the predicted pose sigma
-    max_sigma_position: float = 0.035  # m: predicted sigma of the camera position, object frame
-    max_sigma_rotation_deg: float = 0.45  # predicted sigma of the rotation
+    max_sigma_position: float = 0.05  # m: predicted sigma of the camera position, object frame
+    max_sigma_rotation_deg: float = 0.7  # predicted sigma of the rotation
     max_leave_out_shift: float = 0.04  # m: pose change when any one point is left out
     max_leave_out_shift_deg: float = 0.5
     min_matched: int = 6

@@ -228,7 +228,7 @@ def christmas_tree(object_id: str = "wellhead") -> ObjectMesh:
     parts = [mattress((-2.2, -2.2), (2.5, 2.2)), base, column, cap, hub, valve, handle, arm, marker]
     fp = top_corners(base) + top_corners(cap)  # the small dark hub's corners are too faint
     fp += [c for c in top_corners(valve) if c[0] > 0.6]
-    fp += top_corners(marker)
+    fp += top_corners(handle) + top_corners(marker)
     return ObjectMesh(object_id, "christmas_tree", parts, np.array(fp))
 
 
