@@ -23,10 +23,11 @@ Two kinds of points go into one network:
 
 Measured on the filled network: the WCS1 box query alone (the navigator's neighbourhood, 1.5 m
 grown by 3 sigma), and the candidate search per position, which is the navigator's own
-``Navigator._candidates``: box query, loading the points found, footprint overlap, ranking. It is
-timed over random positions of the site (fill points, small payloads, so loading them is cheaper
-than loading real ones) and along the real PR1s (real payloads found). The file goes to a
-temporary folder and is deleted.
+``Navigator._candidates``: box query, the summaries of the points found (kind, sigma, footprint:
+no feature payload), footprint overlap, ranking. It is timed over random positions of the site and
+along the real PR1s. The navigator reads a candidate's payload only when it tries a registration
+with it (part of the reference attempt's cost); that read is timed on its own ("read one real
+PR1"). The file goes to a temporary folder and is deleted.
 """
 
 from __future__ import annotations
@@ -243,8 +244,8 @@ def measure_search(path: Path, camera, real: list[ReferencePoint], n_queries: in
     )
     for where, (seconds, kept) in searches.items():
         print(
-            f"candidate search per position {where} (Navigator._candidates: query, load, footprint "
-            f"overlap, rank): {stats_ms(seconds)}; {np.mean(kept):.1f} candidates kept; "
+            f"candidate search per position {where} (Navigator._candidates: query, summaries, "
+            f"footprint overlap, rank): {stats_ms(seconds)}; {np.mean(kept):.1f} candidates kept; "
             f"{target}: {verdict(np.median(seconds) * 1e3, SEARCH_TARGET_MS)}"
         )
 

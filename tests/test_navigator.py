@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from vcrn.geometry import exp_so3, inv_T, make_T
-from vcrn.navigator import Navigator, NavigatorConfig
+from vcrn.navigator import Navigator, NavigatorConfig, footprint_overlaps
+from vcrn.network import PointSummary
 from vcrn.network.store import NetworkStore
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
 
@@ -126,3 +127,20 @@ def test_kitti_even_frames_survey_odd_frames_inspect(tmp_path):
         else:
             est = inv_T(pr.T_w1_pr) @ np.asarray(e["T_after"])
         assert np.linalg.norm(est[:3, 3] - true[:3, 3]) <= 0.10, e
+
+
+def test_footprint_overlap_is_measured_on_each_points_ground_plane():
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+
+    def summary(T_w1_plane: np.ndarray) -> PointSummary:
+        return PointSummary(1, "PR1", 1, 0, 0.01, None, T_w1_plane, square.astype(np.float32))
+
+    level = make_T(np.eye(3), [0.0, 0.0, 3.0])
+    shifted = make_T(np.eye(3), [1.0, 0.0, 3.0])  # its footprint covers WCS1 x in [1, 3]
+    turned = make_T(exp_so3([0.0, 0.0, np.pi / 2]), [2.0, 0.0, 3.0])  # same square, turned frame
+    far = make_T(np.eye(3), [10.0, 0.0, 3.0])
+    outline = np.column_stack([square, np.full(4, 3.2)])  # 0.2 m off the plane: no matter
+    overlap = footprint_overlaps(outline, [summary(T) for T in (level, shifted, turned, far)])
+    np.testing.assert_allclose(overlap, [1.0, 0.5, 1.0, 0.0], atol=1e-9)
+    collinear = np.array([[0.0, 0.0, 3.0], [1.0, 0.0, 3.0], [2.0, 0.0, 3.0]])
+    assert footprint_overlaps(collinear, [summary(level)])[0] == 0.0

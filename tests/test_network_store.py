@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 
 from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
@@ -314,6 +315,47 @@ def test_inconsistent_array_row_is_reported(network, column, value, message) -> 
         with pytest.raises(NetworkFileError, match=message):
             store.get_reference_point(stored[0].id)
         assert_identical(stored[1], store.get_reference_point(stored[1].id))
+
+
+def test_summaries_hold_what_the_full_points_hold(network) -> None:
+    path, stored = network
+    with NetworkStore.open(path, readonly=True) as store:
+        summaries = store.point_summaries([p.id for p in reversed(stored)])
+        assert [s.id for s in summaries] == sorted(p.id for p in stored)
+        for summary, point in zip(summaries, sorted(stored, key=lambda p: p.id), strict=True):
+            assert (summary.kind, summary.run_id, summary.position_index, summary.sigma_m) == (
+                point.kind, point.run_id, point.position_index, point.sigma_m
+            )  # fmt: skip
+            assert_identical(point.filming.T_w1_plane, summary.T_w1_plane)
+            assert_identical(point.rough_position, summary.rough_position)
+            hull = point.filming.footprint_polygon().convex_hull  # float32 in the summary
+            assert hull.symmetric_difference(shapely.Polygon(summary.footprint_hull)).area < 1e-5 * hull.area
+        assert store.point_summaries([]) == []
+        with pytest.raises(KeyError, match="no reference point"):
+            store.point_summaries([stored[0].id, 999])
+
+
+SET_PLANE = "UPDATE reference_points SET T_w1_plane = ? WHERE id = ?"
+
+
+@pytest.mark.parametrize(
+    ("sql", "value", "message"),
+    [
+        ("UPDATE point_arrays SET shape = ? WHERE point_id = ? AND name = 'footprint_xy'", "[1, 2]", "holds"),
+        (SET_PLANE, (2 * np.eye(4)).tobytes(), "not a rigid"),
+        (SET_PLANE, np.full((4, 4), np.nan).tobytes(), "not a rigid"),
+    ],
+)
+def test_corrupt_summary_is_reported(network, sql: str, value: object, message: str) -> None:
+    path, stored = network
+    connection = sqlite3.connect(path)
+    connection.execute(sql, (value, stored[1].id))
+    connection.commit()
+    connection.close()
+    with NetworkStore.open(path, readonly=True) as store:
+        with pytest.raises(NetworkFileError, match=f"corrupt reference point {stored[1].id}.*{message}"):
+            store.point_summaries([stored[0].id, stored[1].id])
+        assert store.point_summaries([stored[0].id])[0].id == stored[0].id
 
 
 def test_readonly_open_reads_everything_and_changes_nothing(network) -> None:

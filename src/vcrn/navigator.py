@@ -22,14 +22,13 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-import shapely
 
 from vcrn.camera import StereoCamera, ground_footprint
 from vcrn.datasets.base import StereoFrame
 from vcrn.datasets.nav import NavFixes
 from vcrn.frontend import StereoFeatures
 from vcrn.geometry import average_transforms, inv_T, transform_points
-from vcrn.network.points import FilmingParameters, FrameFeatures, ReferencePoint, Run
+from vcrn.network.points import FilmingParameters, FrameFeatures, PointSummary, ReferencePoint, Run
 from vcrn.network.store import NetworkStore
 from vcrn.odometry import OdometryConfig, StereoOdometry
 from vcrn.recognition import recognize
@@ -121,6 +120,7 @@ class Navigator:
         self.last_pr1_position: np.ndarray | None = None
         self.fix: int | None = None
         self._points: dict[int, ReferencePoint] = {}
+        self._summary_cache: dict[int, PointSummary] = {}
         self.survey_start: ReferencePoint | None = None if kind == "survey" else self._survey_start()
 
     # ----------------------------------------------------------------- per position
@@ -220,10 +220,14 @@ class Navigator:
             current = dict.fromkeys(kinds, np.inf)
         if all(v < c.reference_min_sigma_m for v in current.values()):
             return
-        for pr in self._candidates(k, T_w2, features, rough):
-            kind = pr.kind
-            if current[kind] < c.reference_min_sigma_m or pr.sigma_m + c.reference_sigma_m >= current[kind]:
+        for candidate in self._candidates(k, T_w2, features, rough):
+            kind = candidate.kind
+            if (
+                current[kind] < c.reference_min_sigma_m
+                or candidate.sigma_m + c.reference_sigma_m >= current[kind]
+            ):
                 continue  # it could not lower the predicted error enough to be worth its cost
+            pr = self._loaded(candidate.id)
             prior = None
             if self.w1 is not None:
                 prior = inv_T(pr.T_w1_pr) @ self.w1.pose(T_w2)
@@ -264,7 +268,9 @@ class Navigator:
         sigma_sps = self._sps_pose(T_w2, T_w1, sigma_w1)[1]
         return np.inf if sigma_sps is None else sigma_sps
 
-    def _candidates(self, k, T_w2, features, rough) -> list[ReferencePoint]:
+    def _candidates(self, k, T_w2, features, rough) -> list[PointSummary]:
+        """The stored points worth a registration here, best first: box query on the index,
+        summaries (no payload), footprint overlap on each point's ground plane, ranking."""
         c = self.config
         if self.w1 is not None:
             p = self.w1.pose(T_w2)[:3, 3]
@@ -279,29 +285,25 @@ class Navigator:
             )
         else:
             ids = self.store.reference_point_ids()
-        points = []
-        for pid in ids:
-            pr = self._loaded(pid)
-            if pr.run_id == self.run.id and k - pr.position_index < c.own_point_min_age:
-                continue
-            points.append(pr)
+        points = [
+            pr
+            for pr in self._summaries(ids)
+            if not (pr.run_id == self.run.id and k - pr.position_index < c.own_point_min_age)
+        ]
+        if not points:
+            return []
         if self.w1 is not None:
             points_w1 = transform_points(self.w1.pose(T_w2), features.points_cam)
             # the footprint's outline once (top view); each point's ground plane is near level
             outline_w1 = points_w1[
                 cv2.convexHull(points_w1[:, :2].astype(np.float32), returnPoints=False)[:, 0]
             ]
-            scored = []
-            for pr in points:
-                # both footprints on the reference point's own ground plane
-                mine = _polygon(transform_points(inv_T(pr.filming.T_w1_plane), outline_w1)[:, :2])
-                theirs = pr.filming.footprint_polygon()
-                if mine is None:
-                    continue
-                overlap = mine.intersection(theirs).area / max(min(mine.area, theirs.area), 1e-9)
-                if overlap >= c.min_footprint_overlap:
-                    scored.append((-overlap, pr.position_index, pr))
-            points = [pr for *_, pr in sorted(scored, key=lambda s: s[:2])]
+            overlap = footprint_overlaps(outline_w1, points)
+            order = sorted(
+                (i for i in range(len(points)) if overlap[i] >= c.min_footprint_overlap),
+                key=lambda i: (-overlap[i], points[i].position_index),
+            )
+            points = [points[i] for i in order]
         elif rough is not None:
             points.sort(
                 key=lambda pr: (
@@ -309,6 +311,13 @@ class Navigator:
                 )
             )
         return points[: c.max_candidates]
+
+    def _summaries(self, ids: list[int]) -> list[PointSummary]:
+        """Point summaries, each read once per run (stored points never change)."""
+        missing = [i for i in ids if i not in self._summary_cache]
+        for summary in self.store.point_summaries(missing):
+            self._summary_cache[summary.id] = summary
+        return [self._summary_cache[i] for i in ids]
 
     def _form_pr1(self, k, frame, T_w2, features, rough) -> None:
         """Survey: on the initial segment; later runs: wherever the predicted error is small."""
@@ -403,7 +412,17 @@ def _frame_features(feats: StereoFeatures) -> FrameFeatures | None:
     return FrameFeatures(feats.keypoints[ok], feats.descriptors[ok], feats.points_cam[ok])
 
 
-def _polygon(xy: np.ndarray) -> shapely.Polygon | None:
-    """Convex hull of 2D points (an outline), None when it has no area."""
-    hull = shapely.MultiPoint(np.asarray(xy)).convex_hull
-    return hull if hull.geom_type == "Polygon" and hull.area > 0 else None
+def footprint_overlaps(outline_w1: np.ndarray, points: list[PointSummary]) -> np.ndarray:
+    """Overlap of a footprint outline (WCS1 points, (H, 3)) with each point's footprint, both on
+    that point's ground plane: intersection area / the smaller area (0 for a degenerate outline).
+    Both are convex, so OpenCV's convex-convex intersection does it in microseconds."""
+    T_w1_plane = np.stack([pr.T_w1_plane for pr in points])
+    offsets = outline_w1[None, :, :] - T_w1_plane[:, None, :3, 3]
+    xy = np.einsum("nji,nhj->nhi", T_w1_plane[:, :3, :2], offsets)  # R^T (p - t), first two rows
+    overlap = np.zeros(len(points))
+    for i, (mine_xy, pr) in enumerate(zip(xy.astype(np.float32), points, strict=True)):
+        mine = cv2.convexHull(mine_xy)[:, 0]
+        smaller = min(cv2.contourArea(mine), cv2.contourArea(pr.footprint_hull))
+        if smaller > 0:
+            overlap[i] = cv2.intersectConvexConvex(mine, pr.footprint_hull)[0] / smaller
+    return overlap

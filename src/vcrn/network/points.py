@@ -31,6 +31,7 @@ LINK_METHODS: tuple[str, ...] = ("survey", "start-pair", "reference-point")
 
 ORB_DESCRIPTOR_BYTES = 32
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_EYE3 = np.eye(3)
 
 
 def check_rigid(T: np.ndarray, what: str) -> np.ndarray:
@@ -41,9 +42,9 @@ def check_rigid(T: np.ndarray, what: str) -> np.ndarray:
     if not np.all(np.isfinite(T)):
         raise ValueError(f"{what} contains NaN or infinite values")
     R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if np.abs(R.T @ R - _EYE3).max() > 1e-6 or np.linalg.det(R) < 0:
         raise ValueError(f"{what} rotation is not orthonormal with det +1")
-    if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
+    if T[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
         raise ValueError(f"{what} last row must be [0, 0, 0, 1]")
     return T
 
@@ -139,6 +140,25 @@ class FilmingParameters:
         """The footprint's vertices (M, 3) in WCS1, to compare with footprints in other planes."""
         xyz = np.column_stack([self.footprint_xy, np.zeros(len(self.footprint_xy))])
         return transform_points(self.T_w1_plane, xyz)
+
+
+@dataclass(frozen=True, eq=False)
+class PointSummary:
+    """What the candidate search needs of a stored point, read without its feature payload.
+
+    The navigator ranks the points near it by footprint overlap on these and loads the full
+    :class:`ReferencePoint` only for the few it tries, so a search reads a few hundred bytes per
+    point instead of ~60 KiB.
+    """
+
+    id: int
+    kind: PointKind
+    run_id: int
+    position_index: int
+    sigma_m: float
+    rough_position: np.ndarray | None
+    T_w1_plane: np.ndarray
+    footprint_hull: np.ndarray  # (M, 2) float32 convex hull of the footprint, plane x-y coordinates
 
 
 @dataclass(frozen=True, eq=False)

@@ -32,6 +32,7 @@ from dataclasses import replace
 from pathlib import Path
 from types import TracebackType
 
+import cv2
 import numpy as np
 
 from vcrn.camera import StereoCamera
@@ -39,6 +40,7 @@ from vcrn.errors import InputError
 from vcrn.network.points import (
     FilmingParameters,
     FrameFeatures,
+    PointSummary,
     ReferencePoint,
     Run,
     StereoPairPng,
@@ -48,6 +50,9 @@ SCHEMA_VERSION = 1
 APPLICATION_ID = 0x5643524E  # "VCRN"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 _TRANSFORM_DTYPE = np.dtype("<f8")
+_EYE3 = np.eye(3)
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_MMAP_BYTES = 256 * 2**20
 _STORED_DTYPES = ("<f4", "<f8", "|u1")
 _POINT_ARRAYS = ("keypoints", "descriptors", "points_cam", "footprint_xy")
 
@@ -252,6 +257,8 @@ class NetworkStore:
         uri = f"{path.resolve().as_uri()}?mode={mode}"
         connection = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=10.0)
         connection.execute("PRAGMA foreign_keys = ON")
+        # reads through a memory map: the navigator's per-position look-ups skip a read() per page
+        connection.execute(f"PRAGMA mmap_size = {_MMAP_BYTES}")
         return connection
 
     def _set_durable_writes(self) -> None:
@@ -548,6 +555,68 @@ class NetworkStore:
             object_id=object_id,
             T_obj_pr=_transform(T_obj_pr),
             id=point_id,
+        )
+
+    def point_summaries(self, point_ids: list[int]) -> list[PointSummary]:
+        """Summaries of these points (kind, run, sigma, rough position, footprint) in one query,
+        ascending by id, without the feature payload; ``KeyError`` if an id is not stored."""
+        if not point_ids:
+            return []
+        marks = ", ".join("?" * len(point_ids))
+        with self._file_errors("read reference point summaries"):
+            rows = self._connection.execute(
+                "SELECT p.id, p.kind, p.run_id, p.position_index, p.sigma_m, p.rough_x, p.rough_y, "
+                "p.rough_z, p.T_w1_plane, a.dtype, a.shape, a.data FROM reference_points AS p "
+                "JOIN point_arrays AS a ON a.point_id = p.id AND a.name = 'footprint_xy' "
+                f"WHERE p.id IN ({marks}) ORDER BY p.id",
+                [int(i) for i in point_ids],
+            ).fetchall()
+        if len(rows) != len(set(point_ids)):
+            missing = sorted(set(point_ids) - {row[0] for row in rows})
+            raise KeyError(f"{self.path}: no reference point (or footprint) {missing[0]}")
+        planes = self._summary_planes(rows)
+        return [self._summary_from_row(row, T) for row, T in zip(rows, planes, strict=True)]
+
+    def _summary_planes(self, rows: list[tuple]) -> np.ndarray:
+        """The rows' ``T_w1_plane`` as (N, 4, 4), checked rigid all at once (a summary is read
+        for every point near the vehicle, so per-point checks would dominate the search)."""
+        blobs = [row[8] for row in rows]
+        for row, blob in zip(rows, blobs, strict=True):
+            if not isinstance(blob, bytes) or len(blob) != 16 * _TRANSFORM_DTYPE.itemsize:
+                raise NetworkFileError(f"{self.path}: corrupt reference point {row[0]} (T_w1_plane)")
+        T = np.frombuffer(b"".join(blobs), dtype=_TRANSFORM_DTYPE).reshape(-1, 4, 4)
+        R = T[:, :3, :3]
+        orthonormal = np.abs(R.transpose(0, 2, 1) @ R - _EYE3).max(axis=(1, 2)) <= 1e-6  # False for NaN
+        with np.errstate(invalid="ignore"):  # NaN rows are caught by ``orthonormal``
+            rigid = orthonormal & (np.linalg.det(R) > 0) & (T[:, 3] == _LAST_ROW).all(axis=1)
+        rigid &= np.isfinite(T[:, :3, 3]).all(axis=1)
+        if not rigid.all():
+            point_id = rows[int(np.argmin(rigid))][0]
+            raise NetworkFileError(
+                f"{self.path}: corrupt reference point {point_id} (T_w1_plane is not a rigid transform)"
+            )
+        return T
+
+    def _summary_from_row(self, row: tuple, T_w1_plane: np.ndarray) -> PointSummary:
+        point_id, kind, run_id, position_index, sigma_m, rx, ry, rz, _, *array = row
+        try:
+            footprint = _decode_array(*array, "footprint_xy")
+            if footprint.ndim != 2 or footprint.shape[1] != 2 or len(footprint) < 3:
+                raise ValueError(f"footprint_xy must have shape (M >= 3, 2), got {footprint.shape}")
+            hull = cv2.convexHull(footprint.astype(np.float32))[:, 0]
+            if not np.isfinite(hull).all() or cv2.contourArea(hull) <= 0:
+                raise ValueError("footprint_xy holds NaN or infinite values or has no area")
+        except (ValueError, TypeError) as exc:
+            raise NetworkFileError(f"{self.path}: corrupt reference point {point_id} ({exc})") from exc
+        return PointSummary(
+            id=point_id,
+            kind=kind,
+            run_id=run_id,
+            position_index=position_index,
+            sigma_m=float(sigma_m),
+            rough_position=None if rx is None else np.array([rx, ry, rz], dtype=float),
+            T_w1_plane=T_w1_plane,
+            footprint_hull=hull,
         )
 
     def reference_point_ids(self, run_id: int | None = None, kind: str | None = None) -> list[int]:
