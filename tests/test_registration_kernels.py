@@ -4,11 +4,13 @@ the reference): same indices, same distances, ties included."""
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from vcrn.registration_kernels import (
     NO_CANDIDATE_COST,
     all_pairs_nearest,
     descriptor_words,
+    nearest_in_radius,
     windowed_costs,
 )
 
@@ -80,3 +82,19 @@ def test_windowed_kernel_equals_numpy() -> None:
         np.testing.assert_array_equal(g, r)
     assert (got[1][:20] == NO_CANDIDATE_COST).all()
     assert (got[2] < NO_CANDIDATE_COST).any()  # some rivals were found, so the test says something
+
+
+def test_grid_neighbours_equal_a_kd_tree_query() -> None:
+    rng = np.random.default_rng(3)
+    ref = rng.uniform([0, 0], [640, 480], (900, 2))
+    ref[:40] = ref[0] + rng.normal(0, 3, (40, 2))  # a dense clump: k binds there
+    query = np.vstack([rng.uniform([-60, -60], [700, 540], (700, 2)), ref[:5] + 0.5])
+    for radius, k in ((40.0, 32), (12.0, 8), (5.0, 1)):
+        distance, expected = cKDTree(ref).query(query, k=k, distance_upper_bound=radius)
+        expected_found = expected.reshape(len(query), k) < len(ref)
+        candidates, found = nearest_in_radius(query, ref, radius, k)
+        np.testing.assert_array_equal(found, expected_found)
+        np.testing.assert_array_equal(candidates[found], expected.reshape(len(query), k)[found])
+        assert np.all(candidates[~found] == 0)
+    empty, none_found = nearest_in_radius(query, ref[:0], 10.0, 4)
+    assert empty.shape == (len(query), 4) and not none_found.any()

@@ -34,11 +34,10 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from vcrn.camera import StereoCamera
 from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points, umeyama
-from vcrn.registration_kernels import all_pairs_nearest, descriptor_words, windowed_costs
+from vcrn.registration_kernels import all_pairs_nearest, descriptor_words, nearest_in_radius, windowed_costs
 
 _RANSAC_BATCH = 50
 
@@ -349,10 +348,7 @@ def match_near_prior(
         return np.empty(0, np.intp), np.empty(0, np.intp)
     uv = camera.project(p[front])
     k = min(candidates, len(ref.keypoints))
-    _, t = cKDTree(ref.keypoints).query(uv, k=k, distance_upper_bound=radius_px)
-    t = t.reshape(len(front), k)
-    found = t < len(ref.keypoints)
-    t = np.where(found, t, 0)
+    t, found = nearest_in_radius(uv, ref.keypoints, float(radius_px), k)
     best, d1, rival = windowed_costs(
         descriptor_words(cur.descriptors[front]),
         descriptor_words(ref.descriptors),

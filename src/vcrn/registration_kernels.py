@@ -95,3 +95,63 @@ def windowed_costs(words_cur, words_ref, candidates, found, keypoints_ref, disti
                 r = cost[j]
         rival[i] = r
     return best, d1, rival
+
+
+@njit(cache=True)
+def nearest_in_radius(query_uv, ref_uv, radius, k):
+    """The (at most) ``k`` nearest reference keypoints strictly within ``radius`` of each query,
+    nearest first, as a KD-tree query with a distance bound gives them, from a uniform grid.
+
+    Returns ``(candidates, found)``, both (n, k): reference rows (0 where ``found`` is false).
+    Keypoints are image pixels, so the grid (cells ``radius`` wide) spans the reference's
+    bounding box and each query scans the 3 x 3 cells around it.
+    """
+    n, m = query_uv.shape[0], ref_uv.shape[0]
+    candidates = np.zeros((n, k), np.intp)
+    found = np.zeros((n, k), np.bool_)
+    if m == 0 or n == 0:
+        return candidates, found
+    x0, y0 = ref_uv[:, 0].min(), ref_uv[:, 1].min()
+    cols = int((ref_uv[:, 0].max() - x0) / radius) + 1
+    rows = int((ref_uv[:, 1].max() - y0) / radius) + 1
+    cell = np.empty(m, np.intp)
+    start = np.zeros(rows * cols + 1, np.intp)
+    for j in range(m):
+        cell[j] = int((ref_uv[j, 1] - y0) / radius) * cols + int((ref_uv[j, 0] - x0) / radius)
+        start[cell[j] + 1] += 1
+    for c in range(rows * cols):
+        start[c + 1] += start[c]
+    filled = start[:-1].copy()
+    members = np.empty(m, np.intp)
+    for j in range(m):
+        members[filled[cell[j]]] = j
+        filled[cell[j]] += 1
+    r2 = radius * radius
+    best_d2 = np.empty(k)
+    for i in range(n):
+        u, v = query_uv[i, 0], query_uv[i, 1]
+        cu, cv = int(np.floor((u - x0) / radius)), int(np.floor((v - y0) / radius))
+        count = 0
+        for gy in range(max(cv - 1, 0), min(cv + 2, rows)):
+            for gx in range(max(cu - 1, 0), min(cu + 2, cols)):
+                c = gy * cols + gx
+                for s in range(start[c], start[c + 1]):
+                    j = members[s]
+                    dx, dy = ref_uv[j, 0] - u, ref_uv[j, 1] - v
+                    d2 = dx * dx + dy * dy
+                    if d2 >= r2 or (count == k and d2 >= best_d2[k - 1]):
+                        continue
+                    # insertion into the sorted list of the k nearest so far (ties: lower row first)
+                    p = min(count, k - 1)
+                    while p > 0 and (
+                        best_d2[p - 1] > d2 or (best_d2[p - 1] == d2 and candidates[i, p - 1] > j)
+                    ):
+                        best_d2[p] = best_d2[p - 1]
+                        candidates[i, p] = candidates[i, p - 1]
+                        p -= 1
+                    best_d2[p] = d2
+                    candidates[i, p] = j
+                    count = min(count + 1, k)
+        for p in range(count):
+            found[i, p] = True
+    return candidates, found
