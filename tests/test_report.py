@@ -13,7 +13,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from vcrn.commands import evaluate
+from vcrn.commands import evaluate, navigate
 from vcrn.datasets.formats import read_tum, write_tum
 from vcrn.errors import InputError
 from vcrn.geometry import exp_so3, inv_T, make_T
@@ -21,6 +21,7 @@ from vcrn.navigator import NavigatorConfig
 from vcrn.report import PAPER_REFERENCES, paper_references
 from vcrn.run_assessment import assess_run, load_ground_truth
 from vcrn.runs import run_mission
+from vcrn.sps import SpsModel, SpsObject
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
 from vcrn.trajectory import Trajectory
 
@@ -240,3 +241,22 @@ def test_plain_vo_is_rerun_on_the_images_for_a_result_without_its_vo_chain(site,
     run = assess_run(old, load_ground_truth(root / "sim" / "near"), survey, network)
     expected = np.array(evaluated[2]["plain_vo_w1_error_m"], dtype=float)
     np.testing.assert_allclose(run.evaluation.plain_vo_w1, expected, atol=1e-3)
+
+
+def test_experiment_command_assesses_and_reports_every_run(site, tmp_path):
+    """`vcrn experiment` on simulator-shaped folders: navigation, then the same assessment,
+    evaluation.json and report as `vcrn demo`."""
+    root, _, _ = site
+    sim = tmp_path / "sim"
+    shutil.copytree(root / "sim", sim)
+    box = SpsObject(id="box", T_sps_obj=np.eye(4).tolist(), feature_points=np.eye(3).tolist())
+    SpsModel(objects=[box]).save(sim / "sps.yaml")
+    app = typer.Typer()
+    navigate.register(app)
+    out = tmp_path / "res"
+    result = CliRunner().invoke(app, ["experiment", str(sim), "--out", str(out), "--runs", "near"])
+    assert result.exit_code == 0, result.output + repr(result.exception)
+    data = json.loads((out / "evaluation.json").read_text())
+    assert set(data) == {"survey", "near"} and data["near"]["kind"] == "inspection"
+    assert len(data["near"]["network_w1_error_m"]) == 20
+    assert (out / "report.html").is_file() and "RMS error" in result.output

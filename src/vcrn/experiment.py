@@ -3,17 +3,17 @@ each evaluated against ground truth beside plain VO."""
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
-from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-
 from vcrn.errors import InputError
-from vcrn.evaluation import RunEvaluation, evaluate_run, finite_or_none
+from vcrn.evaluation import RunEvaluation, evaluate_run
+from vcrn.geometry import inv_T
 from vcrn.navigator import NavigatorConfig
+from vcrn.run_assessment import RunAssessment, assess_run, load_ground_truth
 from vcrn.runs import run_mission
+
+SURVEY_RUN = "survey"
 
 
 def run_experiment(
@@ -33,10 +33,10 @@ def run_experiment(
         network.unlink()
     sps = sim / "sps.yaml"
     run_mission(
-        sim / "survey",
+        sim / SURVEY_RUN,
         network,
         sps,
-        out / "survey",
+        out / SURVEY_RUN,
         "survey",
         overwrite=True,
         config=config,
@@ -54,22 +54,23 @@ def run_experiment(
             config=config,
             on_position=on_position,
         )
-        results[name] = evaluate_run(out / name, sim / name, sim / "survey")
-    (out / "evaluation.json").write_text(json.dumps({k: _as_json(v) for k, v in results.items()}, indent=2))
+        results[name] = evaluate_run(out / name, sim / name, sim / SURVEY_RUN)
     return results
 
 
-def _as_json(ev: RunEvaluation) -> dict:
-    net, vo, n = ev.rms_after_first_reference()
-    return {
-        "rms_after_first_reference": {
-            "network_m": net,
-            "plain_vo_m": vo,
-            "positions": n,
-            "ratio": net / vo if vo and np.isfinite(vo) else None,
-        },
-        "references": [asdict(r) for r in ev.references],
-        "network_w1_error_m": [finite_or_none(x) for x in ev.network_w1],
-        "network_sps_error_m": [finite_or_none(x) for x in ev.network_sps],
-        "plain_vo_w1_error_m": [finite_or_none(x) for x in ev.plain_vo_w1],
-    }
+def assess_experiment(
+    sim: Path, results: Path, working_runs: tuple[str, ...], evaluations: dict[str, RunEvaluation]
+) -> list[RunAssessment]:
+    """Survey and working runs of one experiment assessed against the simulator's ground truth,
+    all in WCS1 (the survey's first true pose), ready for ``write_evaluation``."""
+    survey = load_ground_truth(sim / SURVEY_RUN)
+    T_w1_sps = inv_T(survey.trajectory.poses[0])
+    gt = {n: load_ground_truth(sim / n) for n in (SURVEY_RUN, *working_runs)}
+    gt_w1 = {n: g.trajectory.transformed(T_w1_sps) for n, g in gt.items()}
+    network = results / "network.sqlite"
+    runs = [assess_run(results / SURVEY_RUN, survey, survey, network, SURVEY_RUN, other_gt_w1=gt_w1)]
+    runs += [
+        assess_run(results / n, gt[n], survey, network, n, evaluation=evaluations[n], other_gt_w1=gt_w1)
+        for n in working_runs
+    ]
+    return runs

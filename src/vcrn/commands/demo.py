@@ -14,14 +14,12 @@ import typer
 from vcrn.commands.evaluate import prepare_output, print_runs, write_evaluation
 from vcrn.commands.odometry import console, progress_bar
 from vcrn.datasets import open_dataset
-from vcrn.experiment import run_experiment
-from vcrn.geometry import inv_T
-from vcrn.run_assessment import RunAssessment, assess_run, load_ground_truth
+from vcrn.experiment import SURVEY_RUN, assess_experiment, run_experiment
+from vcrn.run_assessment import RunAssessment
 from vcrn.sim.mission import simulate
 from vcrn.sim.scenario import load_preset
 
 PRESET = "paper"
-SURVEY_RUN = "survey"
 WORKING_RUNS = ("near", "far")
 
 
@@ -55,16 +53,7 @@ def run_demo(out: Path, settings: DemoSettings, overwrite: bool = False) -> list
     with progress_bar() as bar:
         nav = bar.add_task("navigate survey + working runs", total=sum(sizes.values()))
         evaluations = run_experiment(sim, results, WORKING_RUNS, on_position=lambda _: bar.advance(nav))
-    survey = load_ground_truth(sim / SURVEY_RUN)
-    T_w1_sps = inv_T(survey.trajectory.poses[0])
-    gt = {n: load_ground_truth(sim / n) for n in names}
-    gt_w1 = {n: g.trajectory.transformed(T_w1_sps) for n, g in gt.items()}
-    network = results / "network.sqlite"
-    runs = [assess_run(results / SURVEY_RUN, survey, survey, network, SURVEY_RUN, other_gt_w1=gt_w1)]
-    runs += [
-        assess_run(results / n, gt[n], survey, network, n, evaluation=evaluations[n], other_gt_w1=gt_w1)
-        for n in WORKING_RUNS
-    ]
+    runs = assess_experiment(sim, results, WORKING_RUNS, evaluations)
     report_settings = {
         "scenario": f"built-in preset '{PRESET}' (runs {', '.join(names)})",
         "frame step (--every)": str(settings.every),

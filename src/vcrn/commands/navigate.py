@@ -1,4 +1,5 @@
-"""``vcrn survey`` and ``vcrn inspect``: navigate a run with the reference network."""
+"""``vcrn survey``, ``vcrn inspect`` and ``vcrn experiment``: navigate runs with the reference
+network; the experiment also evaluates them against the simulator's ground truth and reports."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
+from vcrn.commands.evaluate import print_runs, write_evaluation
 from vcrn.commands.odometry import console, progress_bar
 from vcrn.datasets import open_dataset
-from vcrn.experiment import run_experiment
+from vcrn.experiment import assess_experiment, run_experiment
 from vcrn.runs import run_mission
 
 Mission = Annotated[Path, typer.Argument(help="Mission folder (ASL/EuRoC or KITTI).")]
@@ -75,7 +77,8 @@ def experiment_command(
     runs: Annotated[str, typer.Option("--runs", help="Working runs, comma-separated.")] = "near,far",
     overwrite: Overwrite = False,
 ) -> None:
-    """The paper's experiment on a simulated site: survey, working runs, errors against ground truth."""
+    """The paper's experiment on a simulated site: survey, working runs, errors against ground truth,
+    evaluation.json and the report."""
     names = tuple(r for r in runs.split(",") if r)
     total = sum(len(open_dataset(sim / n)) for n in ("survey", *names))
     with progress_bar() as bar:
@@ -83,22 +86,10 @@ def experiment_command(
         results = run_experiment(
             sim, out, names, on_position=lambda _: bar.advance(task), overwrite=overwrite
         )
-    for name, ev in results.items():
-        net, vo, n = ev.rms_after_first_reference()
-        table = Table(
-            title=f"{name}: RMS after the first reference over {n} positions: network "
-            f"{100 * net:.1f} cm, plain VO {100 * vo:.1f} cm (ratio {net / vo:.2f})"
-        )
-        for col in ("position", "reference", "plain VO (cm)", "before (cm)", "after (cm)"):
-            table.add_column(col, justify="right")
-        for r in ev.references:
-            table.add_row(str(r.position), r.kind, *(_cm(v) for v in (r.vo_error_m, r.before_m, r.after_m)))
-        console.print(table)
-    print(f"evaluation -> {out / 'evaluation.json'}")
-
-
-def _cm(v: float | None) -> str:
-    return "-" if v is None else f"{100 * v:.1f}"
+    assessed = assess_experiment(sim, out, names, results)
+    write_evaluation(assessed, out, {"simulator output": str(sim), "navigation results": str(out)})
+    print_runs(assessed)
+    print(f"evaluation -> {out / 'evaluation.json'}; report -> {out / 'report.html'}")
 
 
 def register(app: typer.Typer) -> None:
