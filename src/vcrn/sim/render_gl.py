@@ -121,9 +121,15 @@ class GLRenderer:
         obj = np.hstack(
             [tris.reshape(-1, 3), np.repeat(tri_normals, 3, axis=0), np.repeat(colours, 3, axis=0)]
         ).astype("f4")
-        self.object_vao = ctx.vertex_array(
-            self.object_prog,
-            [(ctx.buffer(obj.tobytes()), "3f 3f 3f", "a_position", "a_normal", "a_colour")],
+        # painted parts (sharp corners: multisampled) apart from the textured ones (mattresses:
+        # flat on the seabed and as costly to shade, so drawn with it, once per pixel)
+        textured = np.repeat(colours[:, 0] < 0, 3)
+        painted_vbo = ctx.buffer(obj[~textured].tobytes())
+        textured_vbo = ctx.buffer(obj[textured].tobytes()) if textured.any() else None
+        layout = ("3f 3f 3f", "a_position", "a_normal", "a_colour")
+        self.object_vao = ctx.vertex_array(self.object_prog, [(painted_vbo, *layout)])
+        self.textured_vao = (
+            None if textured_vbo is None else ctx.vertex_array(self.object_prog, [(textured_vbo, *layout)])
         )
         size = (cam.width, cam.height)
         self.radiance_tex = ctx.texture(size, 4, dtype="f4")  # rgb radiance, a z-depth
@@ -141,6 +147,11 @@ class GLRenderer:
             self.depth_prog = self._program("depth.vert", "depth.frag")
             self.seabed_depth_vao = ctx.vertex_array(
                 self.depth_prog, [(seabed_vbo, "3f 12x", "a_position")], ibo, index_element_size=4
+            )
+            self.textured_depth_vao = (
+                None
+                if textured_vbo is None
+                else ctx.vertex_array(self.depth_prog, [(textured_vbo, "3f 24x", "a_position")])
             )
             self.resolve_prog = self._program(
                 "post.vert", "resolve.frag", f"#define SAMPLES {self.samples}\n"
@@ -264,10 +275,12 @@ class GLRenderer:
             self.depth_prog["u_clip_sps"].write(_mat(self.projection @ T_view_sps))
             self.seabed_fbo.use()
             self.seabed_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self._render(self.textured_vao)  # first: early z spares the seabed beneath
             self._draw_tiles(self.seabed_vao, tiles)
             self.scene_fbo.use()
             self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             self.scene_fbo.color_mask = (False, False, False, False)
+            self._render(self.textured_depth_vao)
             self._draw_tiles(self.seabed_depth_vao, tiles)
             self.scene_fbo.color_mask = (True, True, True, True)
             self.object_vao.render(moderngl.TRIANGLES)
@@ -280,6 +293,7 @@ class GLRenderer:
             self.scene_fbo.use()
             self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             self.object_vao.render(moderngl.TRIANGLES)  # objects first: early z spares the seabed
+            self._render(self.textured_vao)
             self._draw_tiles(self.seabed_vao, tiles)
             ctx.disable(moderngl.DEPTH_TEST)
         source = self.radiance_tex
@@ -293,6 +307,11 @@ class GLRenderer:
         if "u_noise_salt" in self.post_prog:
             self.post_prog["u_noise_salt"] = noise_salt(self.seed, frame_index, camera_index)
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)
+
+    @staticmethod
+    def _render(vao: moderngl.VertexArray | None) -> None:
+        if vao is not None:
+            vao.render(moderngl.TRIANGLES)
 
     def _draw_tiles(self, vao: moderngl.VertexArray, tiles: np.ndarray) -> None:
         for k in tiles:
