@@ -243,3 +243,17 @@ def test_seafloor_texture_matches_only_nearby_views(scene):
     r.close()
     assert len(far) == 20 and max(far) < 12
     assert min(near) >= 200
+
+
+def test_multisampled_box_holds_every_painted_triangle_in_view(scene, gl_none):
+    """Multisampling runs only inside this box: every painted vertex in view must lie in it."""
+    over = looking_down(scene, *scene.sps_model.get("manifold").T[:2, 3], 20.0, 3.4)
+    T_view_sps = inv_T(over)
+    x, y, w, h = gl_none._painted_box(T_view_sps)
+    p = gl_none.painted_triangles.reshape(-1, 3) @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]
+    uv = CAMERA.project(p[p[:, 2] > 0.05]) + 0.5  # window coordinates
+    seen = (uv[:, 0] >= 0) & (uv[:, 0] <= CAMERA.width) & (uv[:, 1] >= 0) & (uv[:, 1] <= CAMERA.height)
+    assert seen.sum() > 20
+    assert np.all((uv[seen] >= [x, y]) & (uv[seen] <= [x + w, y + h]))
+    assert 0 < w * h < CAMERA.width * CAMERA.height
+    assert gl_none._painted_box(inv_T(looking_down(scene, -40.0, 20.0, 0.0, 4.0))) is None

@@ -124,6 +124,7 @@ class GLRenderer:
         # painted parts (sharp corners: multisampled) apart from the textured ones (mattresses:
         # flat on the seabed and as costly to shade, so drawn with it, once per pixel)
         textured = np.repeat(colours[:, 0] < 0, 3)
+        self.painted_triangles = tris[colours[:, 0] >= 0]  # (T, 3, 3) SPS: where multisampling is needed
         painted_vbo = ctx.buffer(obj[~textured].tobytes())
         textured_vbo = ctx.buffer(obj[textured].tobytes()) if textured.any() else None
         layout = ("3f 3f 3f", "a_position", "a_normal", "a_colour")
@@ -277,18 +278,28 @@ class GLRenderer:
             self.seabed_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             self._render(self.textured_vao)  # first: early z spares the seabed beneath
             self._draw_tiles(self.seabed_vao, tiles)
-            self.scene_fbo.use()
-            self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            self.scene_fbo.color_mask = (False, False, False, False)
-            self._render(self.textured_depth_vao)
-            self._draw_tiles(self.seabed_depth_vao, tiles)
-            self.scene_fbo.color_mask = (True, True, True, True)
-            self.object_vao.render(moderngl.TRIANGLES)
+            # multisampling only inside the box where painted parts project (none: none at all)
+            box = self._painted_box(T_view_sps)
+            if box is not None:
+                self.scene_fbo.scissor = box
+                self.scene_fbo.use()
+                self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=box)
+                self.scene_fbo.color_mask = (False, False, False, False)
+                self._render(self.textured_depth_vao)
+                self._draw_tiles(self.seabed_depth_vao, tiles)
+                self.scene_fbo.color_mask = (True, True, True, True)
+                self.object_vao.render(moderngl.TRIANGLES)
+                self.scene_fbo.scissor = None
             ctx.disable(moderngl.DEPTH_TEST)
-            self.resolve_fbo.use()
-            self.samples_tex.use(1)
-            self.seabed_tex.use(2)
-            self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+            self.resolve_fbo.use()  # no scissor: the blit below copies the whole image
+            ctx.copy_framebuffer(self.resolve_fbo, self.seabed_fbo)
+            if box is not None:
+                self.resolve_fbo.scissor = box
+                self.resolve_fbo.use()
+                self.samples_tex.use(1)
+                self.seabed_tex.use(2)
+                self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+                self.resolve_fbo.scissor = None
         else:
             self.scene_fbo.use()
             self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -307,6 +318,27 @@ class GLRenderer:
         if "u_noise_salt" in self.post_prog:
             self.post_prog["u_noise_salt"] = noise_salt(self.seed, frame_index, camera_index)
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)
+
+    def _painted_box(self, T_view_sps: np.ndarray) -> tuple[int, int, int, int] | None:
+        """Window box (x, y, width, height) that holds every painted triangle in view, with a
+        2 px margin; the whole image when one reaches behind the camera; None when none is in view."""
+        c = self.camera
+        p = self.painted_triangles @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]  # (T, 3, 3) view frame
+        z = p[..., 2]
+        p, z = p[(z > NEAR).any(axis=1)], z[(z > NEAR).any(axis=1)]
+        if len(p) == 0:
+            return None
+        if (z <= NEAR).any():
+            return (0, 0, c.width, c.height)
+        u = c.fx * p[..., 0] / z + c.cx + 0.5  # window coordinates (see projection_matrix)
+        v = c.fy * p[..., 1] / z + c.cy + 0.5
+        inside = ~((u < 0).all(1) | (u > c.width).all(1) | (v < 0).all(1) | (v > c.height).all(1))
+        if not inside.any():
+            return None
+        x0, y0 = (max(int(np.floor(a[inside].min())) - 2, 0) for a in (u, v))
+        x1 = min(int(np.ceil(u[inside].max())) + 2, c.width)
+        y1 = min(int(np.ceil(v[inside].max())) + 2, c.height)
+        return (x0, y0, x1 - x0, y1 - y0)
 
     @staticmethod
     def _render(vao: moderngl.VertexArray | None) -> None:
