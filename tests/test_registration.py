@@ -87,7 +87,7 @@ def test_recovers_transform_without_prior(views: PlaneViews, x, y, yaw, altitude
     assert dt < 0.01 and dr < 0.2, f"error {dt * 100:.2f} cm, {dr:.3f} deg"
     assert result.inliers >= 200
     assert result.condition_number < 100  # a flat but textured patch is well conditioned
-    assert result.cost_ms > 0
+    assert result.cost_ms > 0 and result.cpu_ms > 0
 
 
 @pytest.mark.parametrize(("x", "y", "yaw", "altitude"), ACCURATE_POSES[1:3] + HARDER_POSES[:2])

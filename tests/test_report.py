@@ -194,6 +194,8 @@ def test_result_without_ground_truth_says_what_is_missing(site):
     assert any("ground truth" in m for m in data["missing"])
     assert "references" not in data and "targets" not in data
     assert data["costs"]["vo_ms_median"] > 0, "what it can: the timings"
+    costs = data["costs"]
+    assert 0 < costs["reference_cpu_ms_median"] <= 2 * costs["reference_ms_median"]  # one thread
     assert "missing ground truth" in result.output
     assert (out / "report.html").is_file()
 

@@ -199,6 +199,7 @@ class CostSummary:
     vo_ms_mean: float | None
     per_kind: dict[str, dict[str, float | int]]  # kind -> attempts, median_ms, total_ms
     reference_ms_median: float | None  # PR1, PR2 and start-link attempts (the paper's 37 ms)
+    reference_cpu_ms_median: float | None = None  # the same in CPU time (None in older results)
 
     @property
     def reference_to_vo_ratio(self) -> float | None:
@@ -217,9 +218,12 @@ def cost_summary(result: Path) -> CostSummary:
     positions = json.loads((result / "positions.json").read_text())
     vo_ms = np.array([p[5] for p in positions], dtype=float)
     per_kind: dict[str, list[float]] = {}
+    ref_cpu_ms = []
     for line in (result / "events.jsonl").read_text().splitlines():
         event = json.loads(line)
         per_kind.setdefault(event["kind"], []).append(float(event["cost_ms"]))
+        if event["kind"] in REFERENCE_KINDS and "cpu_ms" in event:
+            ref_cpu_ms.append(float(event["cpu_ms"]))
     ref_ms = [c for kind in REFERENCE_KINDS for c in per_kind.get(kind, [])]
     return CostSummary(
         float(np.median(vo_ms)) if len(vo_ms) else None,
@@ -229,6 +233,7 @@ def cost_summary(result: Path) -> CostSummary:
             for kind, c in sorted(per_kind.items())
         },
         float(np.median(ref_ms)) if ref_ms else None,
+        float(np.median(ref_cpu_ms)) if ref_cpu_ms else None,
     )
 
 

@@ -352,9 +352,10 @@ class Navigator:
     def _recognise(self, k, frame, T_w2, features, rough) -> None:
         """Direct recognition (paper position 51): move into the object and SPS frames; store a
         new PR2 once the run is linked to WCS1."""
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         result = recognize(frame, self.camera, self.sps)
         cost = (time.perf_counter() - start) * 1000.0
+        cpu = (time.thread_time() - start_cpu) * 1000.0
         event = {"kind": "recognition", "accepted": bool(result.recognized), "reason": result.reason}
         if result.recognized:
             obj = self.sps.get(result.object_id)
@@ -367,7 +368,7 @@ class Navigator:
                 point = self._point("PR2", k, frame, T_w1, self._sigma(self.w1), features, rough, result)
                 if point is not None:
                     self.store.add_reference_point(point)
-        self._log(k, frame, event, cost)
+        self._log(k, frame, event, cost, cpu)
 
     # ----------------------------------------------------------------- helpers
     def _point(self, kind, k, frame, T_w1, sigma, features, rough, recognition=None) -> ReferencePoint | None:
@@ -397,11 +398,21 @@ class Navigator:
             event["T_before"] = before.tolist()
         if after is not None:
             event["T_after"] = after.tolist()
-        self._log(k, frame, event, result.cost_ms if result is not None else 0.0)
+        if result is None:
+            self._log(k, frame, event, 0.0, 0.0)
+        else:
+            self._log(k, frame, event, result.cost_ms, result.cpu_ms)
 
-    def _log(self, k, frame, event: dict, cost_ms: float) -> None:
+    def _log(self, k, frame, event: dict, cost_ms: float, cpu_ms: float) -> None:
+        """One event with its cost: wall clock and this thread's CPU time, ms."""
         self.events.append(
-            {"position": k, "timestamp": frame.timestamp, **event, "cost_ms": round(cost_ms, 3)}
+            {
+                "position": k,
+                "timestamp": frame.timestamp,
+                **event,
+                "cost_ms": round(cost_ms, 3),
+                "cpu_ms": round(cpu_ms, 3),
+            }
         )
 
 

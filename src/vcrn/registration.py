@@ -113,7 +113,8 @@ class RegistrationResult:
     covariance: np.ndarray | None = None
     sigma_position_m: float = float("inf")
     sigma_rotation_deg: float = float("inf")
-    cost_ms: float = 0.0
+    cost_ms: float = 0.0  # wall clock
+    cpu_ms: float = 0.0  # this thread's CPU time: what other processes cannot inflate
     inlier_pairs: np.ndarray = field(default_factory=lambda: np.empty((0, 2), np.intp))
 
     def as_dict(self) -> dict:
@@ -139,6 +140,7 @@ class RegistrationResult:
             "sigma_position_m": num(self.sigma_position_m),
             "sigma_rotation_deg": num(self.sigma_rotation_deg),
             "cost_ms": self.cost_ms,
+            "cpu_ms": self.cpu_ms,
         }
 
 
@@ -167,11 +169,12 @@ def register(
     ``camera`` (the covariances use its focal length and baseline).
     """
     c = config or RegistrationConfig()
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.thread_time()
 
     def done(accepted: bool, reason: str, **figures) -> RegistrationResult:
         ms = (time.perf_counter() - start) * 1000.0
-        return RegistrationResult(accepted, reason, cost_ms=ms, **figures)
+        cpu = (time.thread_time() - start_cpu) * 1000.0
+        return RegistrationResult(accepted, reason, cost_ms=ms, cpu_ms=cpu, **figures)
 
     cur = _cloud(current, camera, c, "current")
     ref = _cloud(reference, camera, c, "reference")

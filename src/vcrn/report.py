@@ -273,12 +273,23 @@ def _paper_comparison(working: list[RunAssessment]) -> list[Block]:
     ]
 
 
+COST_COLUMNS = [
+    "source",
+    "VO per position",
+    "per reference",
+    "per reference (CPU)",
+    "per recognition",
+    "reference / VO",
+]
+
+
 def _costs(runs: list[RunAssessment]) -> list[Block]:
     rows = [
         [
             "paper",
             f"{PAPER_COSTS['vo_ms']:.1f}",
             f"{PAPER_COSTS['reference_ms']:.1f}",
+            "-",
             "-",
             f"{100 * PAPER_COSTS['ratio']:.1f} %",
         ]
@@ -292,6 +303,7 @@ def _costs(runs: list[RunAssessment]) -> list[Block]:
                 f"vcrn {run.name}",
                 ms(c.vo_ms_median),
                 ms(c.reference_ms_median),
+                ms(c.reference_cpu_ms_median),
                 ms(recognition),
                 "-" if ratio is None else f"{100 * ratio:.1f} %",
             ]
@@ -300,10 +312,11 @@ def _costs(runs: list[RunAssessment]) -> list[Block]:
         Heading("Costs"),
         Paragraph(
             "Medians in ms on this machine: VO per position, one reference attempt (PR1, PR2 or start "
-            "link: search, match, ICP), one recognition attempt, and the reference cost as a share of "
-            "the VO cost (paper: 37 ms / 271.3 ms = 13.6 %)."
+            "link: search, match, ICP) in wall-clock and in CPU time (steadier on a shared machine), one "
+            "recognition attempt, and the reference cost as a share of the VO cost (paper: 37 ms / "
+            "271.3 ms = 13.6 %)."
         ),
-        Table(["source", "VO per position", "per reference", "per recognition", "reference / VO"], rows),
+        Table(COST_COLUMNS, rows),
     ]
 
 

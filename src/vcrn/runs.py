@@ -84,7 +84,9 @@ def _same_camera(a, b) -> bool:
 def _summary(nav: Navigator, link_method: str | None, kind: str) -> dict:
     events = nav.events
     vo_ms = [e.vo_ms for e in nav.estimates]
-    ref_ms = [e["cost_ms"] for e in events if e["kind"] in ("PR1", "PR2", "start-link")]
+    references = [e for e in events if e["kind"] in ("PR1", "PR2", "start-link")]
+    ref_ms = [e["cost_ms"] for e in references]
+    ref_cpu_ms = [e["cpu_ms"] for e in references]
 
     def count(kind_: str, accepted: bool) -> int:
         return sum(e["kind"] == kind_ and e["accepted"] == accepted for e in events)
@@ -103,6 +105,7 @@ def _summary(nav: Navigator, link_method: str | None, kind: str) -> dict:
         "vo_failures": sum(e.vo_status == "failed" for e in nav.estimates),
         "vo_ms_median": float(np.median(vo_ms)) if vo_ms else None,
         "reference_ms_median": float(np.median(ref_ms)) if ref_ms else None,
+        "reference_cpu_ms_median": float(np.median(ref_cpu_ms)) if ref_cpu_ms else None,
         "config": json.loads(json.dumps(dataclasses.asdict(nav.config), default=str)),
     }
 
