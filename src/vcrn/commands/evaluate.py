@@ -42,8 +42,11 @@ def default_network(result: Path) -> Path | None:
 
 def print_runs(runs: list[RunAssessment]) -> None:
     """One summary row per run on the console, then what is missing."""
-    table = Table(title="RMS error (cm, unaligned) over the n positions after the first reference")
-    for col in ("run", "n", "network", "plain VO", "ratio", "PR1/obj", "VO ms", "ref ms (cpu)", "targets"):
+    table = Table(
+        title="RMS error (cm, unaligned) over the n positions after the first reference",
+        caption="VO ms: median per position; ref ms: median reference attempt, wall clock / CPU",
+    )
+    for col in ("run", "n", "network", "plain VO", "ratio", "PR1/obj", "VO ms", "ref ms", "targets"):
         table.add_column(col, justify="right")
     for run in runs:
         net, vo, n = run.rms_after_first_reference()
@@ -56,7 +59,7 @@ def print_runs(runs: list[RunAssessment]) -> None:
             "-" if t is None or t.ratio is None else f"{t.ratio:.2f}",
             "-" if t is None else f"{t.pr1_references}/{t.object_references}",
             _whole(run.costs.vo_ms_median),
-            f"{_whole(run.costs.reference_ms_median)} ({_whole(run.costs.reference_cpu_ms_median)})",
+            f"{_whole(run.costs.reference_ms_median)}/{_whole(run.costs.reference_cpu_ms_median)}",
             "-" if t is None else verdict(t.hold),
         )
     console.print(table)
