@@ -74,19 +74,9 @@ def reference_block_match_rows(
     max_side_disagreement: float,
     max_side_slope: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The former numpy implementation, kept as the reference: float32 sums over stacked windows.
-
-    Each left window is compared with the right image at integer shifts within ``radius`` of
-    the guess; a parabola through the minimum gives the sub-pixel disparity. Four small windows
-    beside it (``side_offset`` px left, right, above, below) check the surface: on a slanted
-    plane opposite sides differ symmetrically (their mean equals the centre's disparity), at a
-    depth edge one side jumps and the point is a silhouette that moves with the viewpoint. A
-    parabola across the rows at the best shift gives the vertical offset ``dy``
-    (zero for a well rectified pair). All windows are masks over one region, so the costs of
-    every shift come from three batched matrix products.
-
-    Returns ``(disparity, dy, ok)`` per point.
-    """
+    """The former numpy implementation of ``block_match_rows`` (same contract), kept as the
+    reference: float32 sums over stacked windows. All windows are masks over one region, so the
+    costs of every shift come from three batched matrix products."""
     n = len(uv_left)
     h = max(window // 2, side_offset + side_window // 2)
     size = 2 * h + 1

@@ -16,6 +16,7 @@ from vcrn.datasets import open_dataset
 from vcrn.datasets.formats import write_tum
 from vcrn.datasets.nav import read_nav_fixes
 from vcrn.errors import InputError
+from vcrn.evaluation import REFERENCE_KINDS
 from vcrn.geometry import inv_T
 from vcrn.navigator import Navigator, NavigatorConfig, PositionEstimate
 from vcrn.network.store import NetworkStore
@@ -84,7 +85,7 @@ def _same_camera(a, b) -> bool:
 def _summary(nav: Navigator, link_method: str | None, kind: str) -> dict:
     events = nav.events
     vo_ms = [e.vo_ms for e in nav.estimates]
-    references = [e for e in events if e["kind"] in ("PR1", "PR2", "start-link")]
+    references = [e for e in events if e["kind"] in REFERENCE_KINDS]
     ref_ms = [e["cost_ms"] for e in references]
     ref_cpu_ms = [e["cpu_ms"] for e in references]
 

@@ -12,7 +12,7 @@ from rich.table import Table
 from vcrn.commands.evaluate import print_runs, write_evaluation
 from vcrn.commands.odometry import console, progress_bar
 from vcrn.datasets import open_dataset
-from vcrn.experiment import assess_experiment, run_experiment
+from vcrn.experiment import SURVEY_RUN, assess_experiment, run_experiment
 from vcrn.runs import run_mission
 
 Mission = Annotated[Path, typer.Argument(help="Mission folder (ASL/EuRoC or KITTI).")]
@@ -80,7 +80,7 @@ def experiment_command(
     """The paper's experiment on a simulated site: survey, working runs, errors against ground truth,
     evaluation.json and the report."""
     names = tuple(r for r in runs.split(",") if r)
-    total = sum(len(open_dataset(sim / n)) for n in ("survey", *names))
+    total = sum(len(open_dataset(sim / n)) for n in (SURVEY_RUN, *names))
     with progress_bar() as bar:
         task = bar.add_task("experiment", total=total)
         results = run_experiment(

@@ -32,6 +32,8 @@ LINK_METHODS: tuple[str, ...] = ("survey", "start-pair", "reference-point")
 ORB_DESCRIPTOR_BYTES = 32
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _EYE3 = np.eye(3)
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+ORTHONORMAL_TOLERANCE = 1e-6
 
 
 def check_rigid(T: np.ndarray, what: str) -> np.ndarray:
@@ -42,11 +44,20 @@ def check_rigid(T: np.ndarray, what: str) -> np.ndarray:
     if not np.all(np.isfinite(T)):
         raise ValueError(f"{what} contains NaN or infinite values")
     R = T[:3, :3]
-    if np.abs(R.T @ R - _EYE3).max() > 1e-6 or np.linalg.det(R) < 0:
+    if np.abs(R.T @ R - _EYE3).max() > ORTHONORMAL_TOLERANCE or np.linalg.det(R) < 0:
         raise ValueError(f"{what} rotation is not orthonormal with det +1")
     if T[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
         raise ValueError(f"{what} last row must be [0, 0, 0, 1]")
     return T
+
+
+def rigid_mask(T: np.ndarray) -> np.ndarray:
+    """Which of the (N, 4, 4) transforms pass :func:`check_rigid`, all at once (NaN fails)."""
+    R = T[:, :3, :3]
+    orthonormal = np.abs(R.transpose(0, 2, 1) @ R - _EYE3).max(axis=(1, 2)) <= ORTHONORMAL_TOLERANCE
+    with np.errstate(invalid="ignore"):  # NaN rows are already caught by ``orthonormal``
+        rigid = orthonormal & (np.linalg.det(R) >= 0) & (T[:, 3] == _LAST_ROW).all(axis=1)
+    return rigid & np.isfinite(T[:, :3, 3]).all(axis=1)
 
 
 def _array(value: np.ndarray, dtype: type, width: int, what: str) -> np.ndarray:

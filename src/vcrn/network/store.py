@@ -44,14 +44,13 @@ from vcrn.network.points import (
     ReferencePoint,
     Run,
     StereoPairPng,
+    rigid_mask,
 )
 
 SCHEMA_VERSION = 1
 APPLICATION_ID = 0x5643524E  # "VCRN"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 _TRANSFORM_DTYPE = np.dtype("<f8")
-_EYE3 = np.eye(3)
-_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 _MMAP_BYTES = 256 * 2**20
 _STORED_DTYPES = ("<f4", "<f8", "|u1")
 _POINT_ARRAYS = ("keypoints", "descriptors", "points_cam", "footprint_xy")
@@ -580,16 +579,16 @@ class NetworkStore:
     def _summary_planes(self, rows: list[tuple]) -> np.ndarray:
         """The rows' ``T_w1_plane`` as (N, 4, 4), checked rigid all at once (a summary is read
         for every point near the vehicle, so per-point checks would dominate the search)."""
-        blobs = [row[8] for row in rows]
-        for row, blob in zip(rows, blobs, strict=True):
-            if not isinstance(blob, bytes) or len(blob) != 16 * _TRANSFORM_DTYPE.itemsize:
-                raise NetworkFileError(f"{self.path}: corrupt reference point {row[0]} (T_w1_plane)")
-        T = np.frombuffer(b"".join(blobs), dtype=_TRANSFORM_DTYPE).reshape(-1, 4, 4)
-        R = T[:, :3, :3]
-        orthonormal = np.abs(R.transpose(0, 2, 1) @ R - _EYE3).max(axis=(1, 2)) <= 1e-6  # False for NaN
-        with np.errstate(invalid="ignore"):  # NaN rows are caught by ``orthonormal``
-            rigid = orthonormal & (np.linalg.det(R) > 0) & (T[:, 3] == _LAST_ROW).all(axis=1)
-        rigid &= np.isfinite(T[:, :3, 3]).all(axis=1)
+        planes = []
+        for row in rows:
+            try:
+                if row[8] is None:
+                    raise ValueError("T_w1_plane is missing")
+                planes.append(_transform(row[8]))
+            except ValueError as exc:
+                raise NetworkFileError(f"{self.path}: corrupt reference point {row[0]} ({exc})") from exc
+        T = np.stack(planes)
+        rigid = rigid_mask(T)
         if not rigid.all():
             point_id = rows[int(np.argmin(rigid))][0]
             raise NetworkFileError(

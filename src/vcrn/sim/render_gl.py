@@ -324,8 +324,9 @@ class GLRenderer:
         2 px margin; the whole image when one reaches behind the camera; None when none is in view."""
         c = self.camera
         p = self.painted_triangles @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]  # (T, 3, 3) view frame
+        in_front = (p[..., 2] > NEAR).any(axis=1)
+        p = p[in_front]
         z = p[..., 2]
-        p, z = p[(z > NEAR).any(axis=1)], z[(z > NEAR).any(axis=1)]
         if len(p) == 0:
             return None
         if (z <= NEAR).any():
