@@ -6,7 +6,10 @@ carries the other processes' load, the CPU time much less. The first position (i
 the map) is left out, and the numba kernels are compiled (or loaded from their cache) before
 timing starts.
 
-    .venv/bin/python benchmarks/bench_odometry.py [--frames N]
+    .venv/bin/python benchmarks/bench_odometry.py [--frames N] [--mission SIM/survey]
+
+``--mission`` adds a simulated run (an ASL folder written by ``vcrn simulate``, e.g. the paper
+preset's survey: 1200x900 underwater images) beside the warped-texture pairs.
 """
 
 from __future__ import annotations
@@ -61,6 +64,7 @@ def bench(name: str, dataset: StereoDataset, frames: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--mission", type=Path, help="also time this ASL mission folder")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     if KITTI.is_dir():
@@ -70,6 +74,8 @@ def main() -> None:
     bench(
         "warped gravel texture", WarpedTextureSequence(WarpedTextureConfig(frames=args.frames)), args.frames
     )
+    if args.mission is not None:
+        bench(f"mission {args.mission}", open_dataset(args.mission), args.frames)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,10 @@
-"""Stereo front end: ORB features on the left image, left/right matching on rectified rows with
-sub-pixel disparity, triangulation into the left camera frame.
+"""Stereo front end: ORB features on the left image, their right-image match on the rectified row
+with sub-pixel disparity, triangulation into the left camera frame.
+
+Only the left image is searched for features. A coarse disparity map (OpenCV's block matcher on
+both images at 1/4 resolution, so it costs a few ms) gives each left keypoint a guess of its
+right column; a zero-mean SSD block match at full resolution within a few pixels of the guess
+gives the sub-pixel disparity and checks the surface around it (``block_match``).
 
 Its output, ``StereoFeatures``, is what odometry tracks and what a reference point stores: binary
 descriptors with their keypoints and 3D points.
@@ -27,16 +32,16 @@ class FrontendConfig:
     scale_factor: float = 1.2
     n_levels: int = 8
     fast_threshold: int = 12
-    max_hamming: int = 80
-    stereo_ratio: float = 0.9
-    row_tolerance_px: float = 2.0
     max_disparity_fraction: float = 0.4
     min_disparity_px: float = 1.0
+    coarse_levels: int = 2  # the coarse disparity map is at 1 / 2**coarse_levels resolution
+    coarse_block_px: int = 9
+    coarse_uniqueness: int = 15  # StereoBM uniqueness ratio, percent (its default)
+    coarse_texture: int = 10  # StereoBM texture threshold (its default)
     refine_window_px: int = 9
     search_radius_px: int = 3
     max_row_error_px: float = 1.0
-    densify: bool = True
-    densify_neighbours: int = 5
+    guess_neighbours: int = 5  # keypoints without a coarse disparity take their neighbours' median
     max_window_disagreement_px: float = 0.3
     check_window_px: int = 5
     check_offset_px: int = 4
@@ -248,6 +253,17 @@ class StereoFrontend:
             fastThreshold=c.fast_threshold,
         )
         self.level_scale = c.scale_factor ** np.arange(c.n_levels + 1)
+        self.max_disparity = c.max_disparity_fraction * camera.width
+        # as many halvings as leave the coarse images a few blocks across
+        levels, side = 0, min(camera.width, camera.height)
+        while levels < c.coarse_levels and side >> (levels + 1) >= 4 * c.coarse_block_px:
+            levels += 1
+        self.coarse_scale = 2**levels
+        self.coarse_disparities = 16 * int(np.ceil(self.max_disparity / self.coarse_scale / 16))
+        self.coarse_matcher = cv2.StereoBM_create(self.coarse_disparities, c.coarse_block_px)
+        self.coarse_matcher.setUniquenessRatio(c.coarse_uniqueness)
+        self.coarse_matcher.setTextureThreshold(c.coarse_texture)
+        self.coarse_matcher.setSpeckleWindowSize(0)
 
     def detect(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ORB keypoints (N, 2), octaves (N,) and descriptors (N, 32) of one image."""
@@ -266,46 +282,42 @@ class StereoFrontend:
         left = to_gray(left)
         right = to_gray(right)
         kl, ol, dl = self.detect(left)
-        kr, orr, dr = self.detect(right)
         n = len(kl)
         disparity = np.full(n, np.nan, np.float32)
         right_y = np.full(n, np.nan, np.float32)
-        if n and len(kr):
-            self._match_rows(left, right, kl, ol, dl, kr, orr, dr, disparity, right_y)
+        if n:
+            self._match_rows(left, right, kl, disparity, right_y)
         points = np.full((n, 3), np.nan, np.float32)
         ok = np.isfinite(disparity)
         points[ok] = self.camera.triangulate(kl[ok], disparity[ok])
         return StereoFeatures(kl, ol, dl, disparity, right_y, points)
 
-    def _match_rows(self, left, right, kl, ol, dl, kr, orr, dr, disparity, right_y) -> None:
+    def coarse_disparity(self, left: np.ndarray, right: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
+        """Each keypoint's disparity (full-resolution px) from the coarse block matcher; NaN where
+        it found none. Both images are padded on the left by the disparity range, so that the
+        matcher also covers the left strip it would otherwise leave out."""
+        for _ in range(int(np.log2(self.coarse_scale))):
+            left, right = cv2.pyrDown(left), cv2.pyrDown(right)
+        pad = self.coarse_disparities
+        left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        coarse = self.coarse_matcher.compute(left, right)  # fixed point, 1/16 px; < 0: none
+        s = self.coarse_scale
+        h, w = coarse.shape
+        x = np.clip(np.rint((keypoints[:, 0] + 0.5) / s - 0.5).astype(int) + pad, pad, w - 1)
+        y = np.clip(np.rint((keypoints[:, 1] + 0.5) / s - 0.5).astype(int), 0, h - 1)
+        d = coarse[y, x].astype(np.float32) * (s / 16.0)
+        return np.where(d > 0, d, np.nan).astype(np.float32)
+
+    def _match_rows(self, left, right, kl, disparity, right_y) -> None:
         c = self.config
-        max_disp = c.max_disparity_fraction * self.camera.width
-        scale = self.level_scale[ol]
-        # per octave: rows within the level's tolerance, right corners up to max_disp to the left
-        # and at most one level apart
-        q_parts, t_parts = [], []
-        for level in np.unique(ol):
-            qi = np.flatnonzero(ol == level)
-            ti = np.flatnonzero(np.abs(orr - level) <= 1)
-            q, t = pairs_in_windows(
-                kl[qi] - np.array([max_disp / 2, 0], np.float32),
-                kr[ti],
-                max_disp / 2,
-                c.row_tolerance_px * self.level_scale[level],
-            )
-            q_parts.append(qi[q])
-            t_parts.append(ti[t])
-        q, t = np.concatenate(q_parts), np.concatenate(t_parts)
-        q, t = q[kl[q, 0] >= kr[t, 0]], t[kl[q, 0] >= kr[t, 0]]
-        cost = hamming(dl, dr, q, t)
-        q, t, cost = best_per_query(q, t, cost, kr, c.stereo_ratio, 2.0 * scale)
-        good = cost <= c.max_hamming
-        q, t = q[good], t[good]
+        guess = self.coarse_disparity(left, right, kl)
+        q = np.flatnonzero(np.isfinite(guess))
+        x_right = kl[q, 0] - guess[q]
+        if len(q) >= c.guess_neighbours:
+            q, x_right = self._guess_unmatched(kl, q, x_right)
         if len(q) == 0:
             return
-        x_right = kr[t, 0]
-        if c.densify and len(q) >= c.densify_neighbours:
-            q, x_right = self._guess_unmatched(kl, q, x_right)
         d, dy, ok = block_match_rows(
             left,
             right,
@@ -318,16 +330,16 @@ class StereoFrontend:
             c.max_window_disagreement_px,
             c.max_side_slope_px,
         )
-        ok &= (np.abs(dy) <= c.max_row_error_px) & (d >= c.min_disparity_px) & (d <= max_disp)
+        ok &= (np.abs(dy) <= c.max_row_error_px) & (d >= c.min_disparity_px) & (d <= self.max_disparity)
         disparity[q[ok]] = d[ok]
         right_y[q[ok]] = kl[q[ok], 1] + dy[ok]
 
     def _guess_unmatched(
         self, kl: np.ndarray, q: np.ndarray, x_right: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Add left keypoints without a right ORB match, their disparity guessed from the median
-        of their nearest matched neighbours (the right detector misses many corners)."""
-        k = self.config.densify_neighbours
+        """Add the left keypoints without a coarse disparity, their disparity guessed from the
+        median of their nearest neighbours' (the coarse matcher leaves out weak texture)."""
+        k = self.config.guess_neighbours
         is_unmatched = np.ones(len(kl), bool)
         is_unmatched[q] = False
         unmatched = np.flatnonzero(is_unmatched)
