@@ -48,6 +48,19 @@ def test_points_whose_windows_leave_the_images_are_rejected():
     assert ok.sum() > 50
 
 
+def test_sub_pixel_keypoints_get_the_disparity_of_their_window():
+    """Keypoints of coarser pyramid levels sit between pixels: the disparity is the window's,
+    not shifted by the keypoint's own sub-pixel offset from the window's centre."""
+    left = cv2.cvtColor(skdata.stereo_motorcycle()[0], cv2.COLOR_RGB2GRAY)
+    right = np.zeros_like(left)
+    right[:, :-7] = left[:, 7:]
+    uv = cv2.KeyPoint_convert(cv2.ORB_create(500).detect(left, None)).reshape(-1, 2)
+    uv = (np.rint(uv) + np.random.default_rng(1).uniform(-0.5, 0.5, uv.shape)).astype(np.float32)
+    d, _, ok = block_match_rows(left, right, uv, uv[:, 0] - 8.0, *PARAMS)
+    assert ok.sum() > 100
+    assert np.median(np.abs(d[ok] - 7.0)) < 0.05
+
+
 def test_a_shifted_copy_gives_the_shift():
     """A right image that is the left one shifted by 7 px: every accepted match is at the right
     integer shift (the parabola through a non-quadratic cost leaves a sub-pixel bias)."""
@@ -135,7 +148,7 @@ def reference_block_match_rows(
     v_ok = denom > 0
     dy_sub = np.where(v_ok, 0.5 * (vert[0] - vert[1]) / np.where(v_ok, denom, 1.0), 0.0)
     x_match = xr[idx] - radius + best + sub
-    d[idx] = (uv_left[idx, 0] - x_match).astype(np.float32)
+    d[idx] = (np.rint(uv_left[idx, 0]) - x_match).astype(np.float32)
     dy[idx] = dy_sub.astype(np.float32)
     ok[idx] = agree & v_ok
     return d, dy, ok

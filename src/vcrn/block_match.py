@@ -26,9 +26,12 @@ def block_match_rows(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sub-pixel disparity of left points near a guessed right column; ``(disparity, dy, ok)``.
 
-    Each left window is compared with the right image at integer shifts within ``radius`` of
-    the guess; a parabola through the minimum gives the sub-pixel disparity. Four small windows
-    beside it (``side_offset`` px left, right, above, below) check the surface: on a slanted
+    The window is centred on the pixel nearest each left point, and the disparity and ``dy``
+    are those of that pixel: a keypoint of a coarser pyramid level sits between pixels, and its
+    offset from the window's centre is not a disparity (counting it as one added +-0.5 px of
+    noise). Each left window is compared with the right image at integer shifts within
+    ``radius`` of the guess; a parabola through the minimum gives the sub-pixel disparity. Four
+    small windows beside it (``side_offset`` px left, right, above, below) check the surface: on a slanted
     plane opposite sides differ symmetrically (their mean equals the centre's disparity), at a
     depth edge one side jumps and the point is a silhouette that moves with the viewpoint. A
     parabola across the rows at the best shift gives the vertical offset ``dy`` (zero for a well
@@ -61,7 +64,7 @@ def block_match_rows(
         max_side_disagreement,
         max_side_slope,
     )
-    d[idx] = (uv_left[idx, 0] - x_match).astype(np.float32)
+    d[idx] = (xi[idx] - x_match).astype(np.float32)
     dy[idx] = dy_idx.astype(np.float32)
     ok[idx] = ok_idx
     return d, dy, ok

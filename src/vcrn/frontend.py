@@ -278,9 +278,12 @@ class StereoFrontend:
         return xy, octaves, descriptors
 
     def process(self, left: np.ndarray, right: np.ndarray) -> StereoFeatures:
-        """Features of the left image, matched on the right image's rows and triangulated."""
-        left = to_gray(left)
-        right = to_gray(right)
+        """Features of a stereo pair (RGB or grayscale)."""
+        return self.features(to_gray(left), to_gray(right))
+
+    def features(self, left: np.ndarray, right: np.ndarray) -> StereoFeatures:
+        """Features of the left image of a grayscale pair, matched on the right image's rows and
+        triangulated."""
         kl, ol, dl = self.detect(left)
         n = len(kl)
         disparity = np.full(n, np.nan, np.float32)
@@ -332,7 +335,7 @@ class StereoFrontend:
         )
         ok &= (np.abs(dy) <= c.max_row_error_px) & (d >= c.min_disparity_px) & (d <= self.max_disparity)
         disparity[q[ok]] = d[ok]
-        right_y[q[ok]] = kl[q[ok], 1] + dy[ok]
+        right_y[q[ok]] = np.rint(kl[q[ok], 1]) + dy[ok]  # dy is the window centre's
 
     def _guess_unmatched(
         self, kl: np.ndarray, q: np.ndarray, x_right: np.ndarray
@@ -350,6 +353,26 @@ class StereoFrontend:
         q_all = np.concatenate([q, unmatched])
         x_all = np.concatenate([x_right, kl[unmatched, 0] - d_guess]).astype(np.float32)
         return q_all, x_all
+
+
+MAX_GAIN = 4.0  # the most flatten_illumination brightens (or darkens) a region
+
+
+def flatten_illumination(gray: np.ndarray, sigma_fraction: float) -> np.ndarray:
+    """Divide out the image's low-frequency brightness (vignetting, the vehicle's own lamps),
+    within ``MAX_GAIN`` either way: a Gaussian blur (``sigma_fraction`` of the width) of the image
+    at 1/8 resolution, the result at the image's mean level. ``sigma_fraction`` 0 returns the
+    image unchanged. ``odometry`` says why."""
+    if sigma_fraction <= 0:
+        return gray
+    h, w = gray.shape
+    small = cv2.resize(gray, (max(w // 8, 1), max(h // 8, 1)), interpolation=cv2.INTER_AREA)
+    sigma = max(sigma_fraction * w / 8, 0.5)
+    blurred = cv2.GaussianBlur(small.astype(np.float32), (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+    # float: no steps in the gain; bounded, so that a dark region's noise is not blown up
+    gain = np.clip(float(blurred.mean()) / np.maximum(blurred, 1.0), 1.0 / MAX_GAIN, MAX_GAIN)
+    gain = cv2.resize(gain, (w, h), interpolation=cv2.INTER_LINEAR)
+    return cv2.convertScaleAbs(cv2.multiply(gray, gain, dtype=cv2.CV_32F))
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:

@@ -25,6 +25,7 @@ from vcrn.frontend import (
     StereoFeatures,
     StereoFrontend,
     best_per_query,
+    flatten_illumination,
     hamming,
     pairs_in_windows,
     to_gray,
@@ -47,6 +48,10 @@ class OdometryConfig:
     """VO parameters; the same defaults serve every dataset."""
 
     frontend: FrontendConfig = field(default_factory=FrontendConfig)
+    # the vehicle's lamps and vignetting light the scene in a pattern fixed to the camera: a
+    # seabed point changes brightness as it crosses the image, which biases tracking and stereo
+    # along the motion; each image is divided by its own blur (this share of the width) first
+    illumination_sigma_fraction: float = 0.05
     min_inliers: int = 20
     search_radius_px: float = 15.0
     lost_search_fraction: float = 0.2
@@ -152,8 +157,10 @@ class StereoOdometry:
     def process(self, index: int, timestamp: float, left: np.ndarray, right: np.ndarray) -> OdometryStep:
         """Estimate the pose of one stereo pair."""
         start = time.perf_counter()
-        left = to_gray(left)
-        feats = self.frontend.process(left, to_gray(right))
+        left, right = (
+            flatten_illumination(to_gray(im), self.config.illumination_sigma_fraction) for im in (left, right)
+        )
+        feats = self.frontend.features(left, right)  # KLT tracks the flattened left image too
         T_w_prev = self.T_w_cam
         if len(self.map) == 0:
             status, matches, inliers, reason = "init", 0, 0, ""
