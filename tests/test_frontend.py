@@ -1,8 +1,16 @@
+import cv2
 import numpy as np
 from skimage import data as skdata
 
 from vcrn.camera import StereoCamera
-from vcrn.frontend import StereoFrontend, best_per_query, hamming, pairs_in_windows
+from vcrn.frontend import (
+    StereoFrontend,
+    best_per_query,
+    flatten_illumination,
+    hamming,
+    pairs_in_windows,
+    to_gray,
+)
 
 
 def test_stereo_matching_accuracy_on_middlebury_motorcycle():
@@ -20,6 +28,40 @@ def test_stereo_matching_accuracy_on_middlebury_motorcycle():
     # triangulation is consistent with the disparity
     z = feats.points_cam[ok][:, 2]
     assert np.allclose(z, camera.bf / feats.disparity[ok], rtol=1e-5)
+
+
+def test_coarse_disparity_seeds_the_block_match_on_middlebury():
+    """The 1/4-resolution block matcher gives most left keypoints a disparity within the fine
+    matcher's search radius (3 px); the fine matcher's checks reject the rest."""
+    left, right, disp = skdata.stereo_motorcycle()
+    camera = StereoCamera(994.978, 994.978, 311.193, 254.877, 0.193001, left.shape[1], left.shape[0])
+    frontend = StereoFrontend(camera)
+    left, right = to_gray(left), to_gray(right)
+    keypoints = frontend.detect(left)[0]
+    guess = frontend.coarse_disparity(left, right, keypoints)
+    truth = disp[np.rint(keypoints[:, 1]).astype(int), np.rint(keypoints[:, 0]).astype(int)]
+    known = np.isfinite(truth)
+    seeded = known & np.isfinite(guess)
+    assert seeded.sum() >= 0.75 * known.sum()
+    err = np.abs(guess[seeded] - truth[seeded])
+    assert np.median(err) <= 1.5
+    assert np.mean(err <= frontend.config.search_radius_px) >= 0.75
+
+
+def test_flatten_illumination_divides_out_a_smooth_light_pattern():
+    texture = skdata.gravel().astype(float)
+    h, w = texture.shape
+    y, x = np.mgrid[0:h, 0:w]
+    light = (1 + ((x - w / 2) ** 2 + (y - h / 2) ** 2) / (w / 2) ** 2) ** -1.6
+    lit = np.clip(texture * light, 0, 255).astype(np.uint8)
+
+    def spread(image):  # brightest over darkest local mean
+        local = cv2.GaussianBlur(image.astype(float), (0, 0), w / 20)[h // 10 : -h // 10, w // 10 : -w // 10]
+        return local.max() / local.min()
+
+    assert spread(lit) > 2.0
+    assert spread(flatten_illumination(lit, 0.05)) < 1.2
+    assert flatten_illumination(lit, 0.0) is lit
 
 
 def test_pairs_in_windows_matches_brute_force():

@@ -5,9 +5,10 @@ import numpy as np
 
 from vcrn import metrics
 from vcrn.datasets import open_dataset
+from vcrn.datasets.base import StereoFrame
 from vcrn.datasets.formats import read_tum
 from vcrn.geometry import rotation_angle_deg
-from vcrn.odometry import run_odometry, trajectory_of
+from vcrn.odometry import OdometryConfig, run_odometry, trajectory_of
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
 
 from conftest import shared_path
@@ -21,6 +22,44 @@ def test_vo_on_warped_texture_is_accurate_and_deterministic():
     assert np.array_equal(a.poses, b.poses), "two runs must give identical output"
     est, gt = metrics.associate(a, seq.ground_truth_in_first_camera())
     assert metrics.ape(est, gt, align_se3=False).max < 0.01
+
+
+class CameraFixedLight:
+    """A sequence seen under a light pattern fixed to the camera, as the vehicle's lamps and the
+    lens vignetting give: a hot spot right of centre and a cos^4-like falloff."""
+
+    def __init__(self, seq: WarpedTextureSequence) -> None:
+        self.seq, self.camera = seq, seq.camera
+        h, w = seq.camera.height, seq.camera.width
+        y, x = np.mgrid[0:h, 0:w]
+        r2 = ((x - w / 2) ** 2 + (y - h / 2) ** 2) / (w / 2) ** 2
+        spot = np.exp(-((x - 0.6 * w) ** 2 + (y - 0.5 * h) ** 2) / (0.3 * w) ** 2)
+        self.gain = (1 + r2) ** -1.6 * (0.6 + 0.4 * spot)
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+    def __getitem__(self, i: int) -> StereoFrame:
+        f = self.seq[i]
+        gain = self.gain if f.left.ndim == 2 else self.gain[..., None]
+        lit = [np.clip(im * gain, 0, 255).astype(np.uint8) for im in (f.left, f.right)]
+        return StereoFrame(f.index, f.timestamp, *lit)
+
+    def ground_truth_in_first_camera(self):
+        return self.seq.ground_truth_in_first_camera()
+
+
+def test_vo_divides_out_a_camera_fixed_light_pattern():
+    """A seabed point brightens and darkens as it crosses the image; without flattening, that
+    biases tracking and stereo along the motion (here 20 cm over 2 m)."""
+    lit = CameraFixedLight(WarpedTextureSequence(WarpedTextureConfig(width=640, height=480, frames=40)))
+    errors = {}
+    for sigma in (OdometryConfig().illumination_sigma_fraction, 0.0):
+        steps = list(run_odometry(lit, OdometryConfig(illumination_sigma_fraction=sigma)))
+        est, gt = metrics.associate(trajectory_of(steps), lit.ground_truth_in_first_camera())
+        errors[sigma] = metrics.position_errors(est, gt).max()
+    assert errors[OdometryConfig().illumination_sigma_fraction] < 0.015
+    assert errors[0.0] > 0.05
 
 
 def test_step_processes_every_nth_frame():
