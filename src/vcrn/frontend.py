@@ -258,6 +258,7 @@ class StereoFrontend:
         levels, side = 0, min(camera.width, camera.height)
         while levels < c.coarse_levels and side >> (levels + 1) >= 4 * c.coarse_block_px:
             levels += 1
+        self.coarse_halvings = levels
         self.coarse_scale = 2**levels
         self.coarse_disparities = 16 * int(np.ceil(self.max_disparity / self.coarse_scale / 16))
         self.coarse_matcher = cv2.StereoBM_create(self.coarse_disparities, c.coarse_block_px)
@@ -299,7 +300,7 @@ class StereoFrontend:
         """Each keypoint's disparity (full-resolution px) from the coarse block matcher; NaN where
         it found none. Both images are padded on the left by the disparity range, so that the
         matcher also covers the left strip it would otherwise leave out."""
-        for _ in range(int(np.log2(self.coarse_scale))):
+        for _ in range(self.coarse_halvings):
             left, right = cv2.pyrDown(left), cv2.pyrDown(right)
         pad = self.coarse_disparities
         left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
