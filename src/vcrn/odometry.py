@@ -1,6 +1,7 @@
 """Stereo visual odometry (the paper's VNM): the trajectory position by position.
 
-Each position: stereo features -> match the local landmark map by projection with a
+Each position: both images with the camera-fixed lighting divided out (lamps, vignetting) ->
+stereo features -> match the local landmark map by projection with a
 constant-velocity prediction -> refine the matched positions by KLT from their last observation
 -> PnP RANSAC -> joint Gauss-Newton over the pose and the matched landmarks (stereo reprojection
 error plus each landmark's Gaussian prior, landmarks eliminated by Schur complement) -> the
