@@ -259,8 +259,7 @@ class StereoFrontend:
         while levels < c.coarse_levels and side >> (levels + 1) >= 4 * c.coarse_block_px:
             levels += 1
         self.coarse_halvings = levels
-        self.coarse_scale = 2**levels
-        self.coarse_disparities = 16 * int(np.ceil(self.max_disparity / self.coarse_scale / 16))
+        self.coarse_disparities = 16 * int(np.ceil(self.max_disparity / 2**levels / 16))
         self.coarse_matcher = cv2.StereoBM_create(self.coarse_disparities, c.coarse_block_px)
         self.coarse_matcher.setUniquenessRatio(c.coarse_uniqueness)
         self.coarse_matcher.setTextureThreshold(c.coarse_texture)
@@ -306,7 +305,7 @@ class StereoFrontend:
         left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
         right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
         coarse = self.coarse_matcher.compute(left, right)  # fixed point, 1/16 px; < 0: none
-        s = self.coarse_scale
+        s = 2**self.coarse_halvings
         h, w = coarse.shape
         x = np.clip(np.rint((keypoints[:, 0] + 0.5) / s - 0.5).astype(int) + pad, pad, w - 1)
         y = np.clip(np.rint((keypoints[:, 1] + 0.5) / s - 0.5).astype(int), 0, h - 1)
@@ -377,7 +376,7 @@ def flatten_illumination(gray: np.ndarray, sigma_fraction: float) -> np.ndarray:
     # float: no steps in the gain; bounded, so that a dark region's noise is not blown up
     gain = np.clip(float(blurred.mean()) / np.maximum(blurred, 1.0), 1.0 / MAX_GAIN, MAX_GAIN)
     gain = cv2.resize(gain, (w, h), interpolation=cv2.INTER_LINEAR)
-    return cv2.convertScaleAbs(cv2.multiply(gray, gain, dtype=cv2.CV_32F))
+    return cv2.multiply(gray, gain, dtype=cv2.CV_8U)  # rounded and saturated in one pass
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
