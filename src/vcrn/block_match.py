@@ -31,11 +31,12 @@ def block_match_rows(
     offset from the window's centre is not a disparity (counting it as one added +-0.5 px of
     noise). Each left window is compared with the right image at integer shifts within
     ``radius`` of the guess; a parabola through the minimum gives the sub-pixel disparity. Four
-    small windows beside it (``side_offset`` px left, right, above, below) check the surface: on a slanted
-    plane opposite sides differ symmetrically (their mean equals the centre's disparity), at a
-    depth edge one side jumps and the point is a silhouette that moves with the viewpoint. A
-    parabola across the rows at the best shift gives the vertical offset ``dy`` (zero for a well
-    rectified pair). Points whose windows leave the images, or with a NaN guess, are not ok.
+    small windows beside it (``side_offset`` px left, right, above, below) check the surface: on
+    a slanted plane opposite sides differ symmetrically (their mean equals the centre's
+    disparity), at a depth edge one side jumps and the point is a silhouette that moves with the
+    viewpoint. A parabola across the rows at the best shift gives the vertical offset ``dy``
+    (zero for a well rectified pair). Points whose windows leave the images, or with a NaN guess,
+    are not ok.
     """
     n = len(uv_left)
     h = max(window // 2, side_offset + side_window // 2)
