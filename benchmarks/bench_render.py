@@ -1,7 +1,11 @@
 """Time per 1200x900 stereo pair: rendering + water model + read-back of two colour images and
 the left depth, along a straight pass over the cluster at 4 m altitude.
 
-    .venv/bin/python benchmarks/bench_render.py [--frames 20] [--raycast]
+    .venv/bin/python benchmarks/bench_render.py [--frames 20] [--step 0.5] [--raycast]
+
+``--step`` is the distance between consecutive pairs: 0.5 m is the paper's spacing (a position
+every 10 frames at 0.5 m/s), 0.05 m a 10 fps video. The GL backend bakes the seabed albedo of
+newly seen ground, so the cost per pair grows with the step.
 
 Prints wall and process-CPU milliseconds per pair for each configuration (the GL backend runs on
 llvmpipe threads, so CPU time above wall time means it used more than one core).
@@ -20,11 +24,13 @@ from vcrn.sim.render import make_renderer
 from vcrn.sim.scene import build_scene
 
 
-def poses(scene, n: int) -> list[np.ndarray]:
-    """Camera poses looking down, 4 m above what lies beneath, from (-12, -1) to (12, 1)."""
+def poses(scene, n: int, step: float = 0.5) -> list[np.ndarray]:
+    """Camera poses looking down, 4 m above what lies beneath, ``step`` apart along a line through
+    the cluster centre (heading 4.8 deg off the x axis)."""
     R = np.diag([1.0, -1.0, -1.0])
-    xs = np.linspace(-12.0, 12.0, n)
-    ys = np.linspace(-1.0, 1.0, n)
+    s = step * (np.arange(n) - (n - 1) / 2)
+    xs = s * np.cos(np.radians(4.8))
+    ys = s * np.sin(np.radians(4.8))
     z = scene.surface_height(xs, ys) + 4.0
     return [make_T(R, (x, y, zz)) for x, y, zz in zip(xs, ys, z, strict=True)]
 
@@ -45,13 +51,14 @@ def time_pairs(renderer, path: list[np.ndarray]) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--step", type=float, default=0.5, help="metres between pairs")
     parser.add_argument("--raycast", action="store_true", help="also time the ray-cast fallback (slow)")
     args = parser.parse_args()
     t0 = time.perf_counter()
     scene = build_scene(0)
     print(f"build_scene: {1000 * (time.perf_counter() - t0):.0f} ms")
     camera = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
-    path = poses(scene, args.frames)
+    path = poses(scene, args.frames, args.step)
     configs = [
         ("gl", "coastal", True),
         ("gl", "coastal", False),

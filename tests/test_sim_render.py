@@ -9,6 +9,7 @@ import pytest
 from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.geometry import inv_T, make_T, transform_points
+from vcrn.sim.albedo_atlas import SLOTS_PER_SIDE, TILE, AlbedoAtlas, ground_box
 from vcrn.sim.render import make_renderer, right_camera_pose
 from vcrn.sim.scene import build_scene
 
@@ -116,6 +117,77 @@ def test_gl_and_raycast_agree_without_water(scene):
 def test_gl_and_raycast_agree_in_turbid_water(scene):
     camera = StereoCamera.from_fov(320, 240, 70.0, 0.25)
     _compare(scene, camera, "turbid", [looking_down(scene, 6.0, 2.0, -60.0, 4.5)])
+
+
+def tilted(T_sps_cam: np.ndarray, pitch_deg: float) -> np.ndarray:
+    """The camera turned about its x axis: its view moves from straight down towards the horizon."""
+    c, s = np.cos(np.radians(pitch_deg)), np.sin(np.radians(pitch_deg))
+    return T_sps_cam @ make_T(np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]))
+
+
+def test_baked_albedo_draws_what_the_per_pixel_shader_draws(scene, monkeypatch):
+    camera = StereoCamera.from_fov(600, 450, 70.0, 0.25)
+    over_cluster = looking_down(scene, 0.4, 0.8, 20.0, 3.0)
+    views = [
+        over_cluster,
+        looking_down(scene, -30.0, 12.0, 200.0, 5.0),
+        tilted(looking_down(scene, 8.0, -3.0, 100.0, 4.0), 35.0),
+        over_cluster,  # again, after the previous views baked other tiles into its slots
+    ]
+    horizon = tilted(looking_down(scene, 0.0, 0.0, 0.0, 4.0), 80.0)
+    baked = make_renderer(scene, camera, water="coastal", backend="gl")
+    direct = make_renderer(scene, camera, water="coastal", backend="gl")
+    monkeypatch.setattr(direct, "_bake_views", lambda views: False)
+    try:
+        first = baked.render(over_cluster, len(views) - 1)  # the frame index the last view gets
+        for k, T in enumerate(views):
+            a, b = baked.render(T, k), direct.render(T, k)
+            for x, y in ((a.left, b.left), (a.right, b.right)):
+                d = np.abs(x.astype(int) - y.astype(int))
+                assert d.mean() <= 1.0 and np.percentile(d, 99.9) <= 12
+            assert np.array_equal(a.depth, b.depth)
+        assert np.array_equal(a.left, first.left) and np.array_equal(a.right, first.right)
+        # a view reaching the horizon sees more ground than the atlas holds: drawn per pixel
+        assert ground_box(horizon, camera, -1.0, 1.0) is None
+        out = baked.render(horizon, 9)
+        ref = direct.render(horizon, 9)
+        assert np.array_equal(out.left, ref.left)
+    finally:
+        baked.close()
+        direct.close()
+
+
+def test_albedo_atlas_bakes_only_the_tiles_its_slots_lack(monkeypatch):
+    import moderngl
+
+    ctx = moderngl.create_standalone_context(backend="egl")
+    programs = []
+
+    def compile_bake(defines: str):
+        programs.append(defines)
+        return ctx.program(
+            vertex_shader="#version 330\nuniform float u_atlas_texels; in vec2 a_tile_origin;"
+            "in vec2 a_slot_origin; void main() { gl_Position = vec4(a_tile_origin + a_slot_origin"
+            " + u_atlas_texels, 0.0, 1.0); }",
+            fragment_shader="#version 330\nout vec4 f; void main() { f = vec4(1.0); }",
+        )
+
+    try:
+        atlas = AlbedoAtlas(ctx, compile_bake)
+        baked = []
+        monkeypatch.setattr(atlas, "_bake", lambda tiles, slots: baked.append(len(tiles)))
+        assert "ALBEDO_TILE" in programs[0]
+        n, tile = SLOTS_PER_SIDE, TILE
+        assert atlas.make_resident([(0.1, 3 * tile - 0.1, 0.1, 2 * tile - 0.1)])  # 3 x 2 tiles
+        assert atlas.make_resident([(0.1, 3 * tile - 0.1, 0.1, tile - 0.1)])  # held already
+        assert atlas.make_resident([(0.1, 4 * tile - 0.1, 0.1, tile - 0.1)])  # one more tile
+        assert atlas.make_resident([(n * tile + 0.1, n * tile + 0.2, 0.1, 0.2)])  # wraps onto (0, 0)
+        assert atlas.make_resident([(0.1, 0.2, 0.1, 0.2)])  # so (0, 0) is baked again
+        assert baked == [6, 1, 1, 1]
+        assert not atlas.make_resident([(0.0, n * tile, 0.0, 1.0)])  # would collide with itself
+        assert baked == [6, 1, 1, 1]
+    finally:
+        ctx.release()
 
 
 def test_auto_falls_back_to_raycast_with_a_notice(scene, monkeypatch, capsys):

@@ -1,10 +1,11 @@
 """GL backend: moderngl on a headless EGL context (Mesa llvmpipe on CPU machines).
 
 Pass 1 draws the objects (flat-shaded, painted) and the visible seabed tiles (textured by
-``shaders/seabed.glsl``), lit and attenuated in the fragment shader, into a float radiance target
-plus a linear z-depth target. Pass 2 (``shaders/post.frag``) applies blur, vignetting, sensor
-noise and gamma into an 8-bit target. No multisampling, no mipmaps: the ray-cast backend
-reproduces exactly this sampling.
+``shaders/seabed.glsl``, read back from the baked ``AlbedoAtlas`` where the view allows), lit and
+attenuated in the fragment shader, into a float radiance target plus a linear z-depth target.
+Pass 2 (``shaders/post.frag``) applies blur, vignetting, sensor noise and gamma into an 8-bit
+target. No mipmaps; without multisampling the ray-cast backend reproduces this sampling (the
+baked albedo differs from the direct one by its bilinear resampling, under a grey level).
 """
 
 from __future__ import annotations
@@ -16,14 +17,17 @@ import numpy as np
 
 from vcrn.camera import StereoCamera
 from vcrn.geometry import inv_T
+from vcrn.sim.albedo_atlas import AlbedoAtlas, ground_box
 from vcrn.sim.render import StereoRender, check_pose, right_camera_pose
 from vcrn.sim.scene import Scene
 from vcrn.sim.texture import texture_stack
-from vcrn.sim.water import WaterModel, lamp_positions, noise_salt
+from vcrn.sim.water import NOISE_FIELD, WaterModel, lamp_positions, noise_field, noise_offset
 
 SHADERS = Path(__file__).parent / "shaders"
 NEAR = 0.05
 FAR = 300.0
+ATLAS_UNIT, NOISE_UNIT = 8, 9  # texture units (the seabed's own textures take 3-7)
+SURFACES = ("seabed", "silted")  # the textured surfaces, each with a direct and a baked program
 
 
 def projection_matrix(camera: StereoCamera, near: float = NEAR, far: float = FAR) -> np.ndarray:
@@ -89,18 +93,33 @@ class GLRenderer:
         ctx, cam, scene, w = self.ctx, self.camera, self.scene, self.water
         lamps = f"#define N_LAMPS {len(w.lamp_offsets)}\n"
         library = scene.texture.glsl_defines() + (SHADERS / "seabed.glsl").read_text()
-        self.seabed_prog = self._program("scene.vert", "scene.frag", lamps + "#define TEXTURED\n", library)
-        self.object_prog = self._program("scene.vert", "scene.frag", lamps, library)
+        self.atlas = AlbedoAtlas(
+            ctx, lambda defines: self._program("bake.vert", "bake.frag", defines, library)
+        )
+        baked = "#define BAKED\n" + self.atlas.glsl_defines()
+        self.surface_progs = {
+            (surface, on): self._program(
+                "scene.vert",
+                "scene.frag",
+                f"{lamps}#define {surface.upper()}\n" + (baked if on else ""),
+                library,
+            )
+            for surface in SURFACES
+            for on in (False, True)
+        }
+        self.object_prog = self._program("scene.vert", "scene.frag", lamps)
         switches = (
             ("BLUR", w.blur_sigma_px > 0),
             ("VIGNETTING", w.vignetting > 0),
             ("NOISE", w.read_noise > 0 or w.shot_noise > 0),
         )
         self.post_prog = self._program(
-            "post.vert", "post.frag", "".join(f"#define {n}\n" for n, on in switches if on)
+            "post.vert",
+            "post.frag",
+            f"#define NOISE_FIELD {NOISE_FIELD}\n" + "".join(f"#define {n}\n" for n, on in switches if on),
         )
         self.blur_prog = self._program("post.vert", "blur.frag")
-        self._upload_seabed_textures()
+        self._upload_textures()
 
         verts = scene.seabed_vertices().astype("f4")
         normals = scene.seabed_normals.reshape(-1, 3).astype("f4")
@@ -111,12 +130,11 @@ class GLRenderer:
         self.tile_first = np.concatenate([[0], np.cumsum(counts)[:-1]])
         self.tile_count = counts
         ibo = ctx.buffer(np.concatenate([t.reshape(-1) for t, _, _ in tiles]).astype("i4").tobytes())
-        self.seabed_vao = ctx.vertex_array(
-            self.seabed_prog,
-            [(seabed_vbo, "3f 3f", "a_position", "a_normal")],
-            ibo,
-            index_element_size=4,
-        )
+        layout = [(seabed_vbo, "3f 3f", "a_position", "a_normal")]
+        self.seabed_vaos = {
+            on: ctx.vertex_array(self.surface_progs["seabed", on], layout, ibo, index_element_size=4)
+            for on in (False, True)
+        }
         tris, tri_normals, colours = scene.object_triangles()
         obj = np.hstack(
             [tris.reshape(-1, 3), np.repeat(tri_normals, 3, axis=0), np.repeat(colours, 3, axis=0)]
@@ -126,11 +144,18 @@ class GLRenderer:
         textured = np.repeat(colours[:, 0] < 0, 3)
         self.painted_triangles = tris[colours[:, 0] >= 0]  # (T, 3, 3) SPS: where multisampling is needed
         painted_vbo = ctx.buffer(obj[~textured].tobytes())
-        textured_vbo = ctx.buffer(obj[textured].tobytes()) if textured.any() else None
         layout = ("3f 3f 3f", "a_position", "a_normal", "a_colour")
         self.object_vao = ctx.vertex_array(self.object_prog, [(painted_vbo, *layout)])
-        self.textured_vao = (
-            None if textured_vbo is None else ctx.vertex_array(self.object_prog, [(textured_vbo, *layout)])
+        self.silted_vaos = {on: None for on in (False, True)}
+        if textured.any():
+            textured_vbo = ctx.buffer(obj[textured].tobytes())
+            self.silted_vaos = {
+                on: ctx.vertex_array(self.surface_progs["silted", on], [(textured_vbo, *layout)])
+                for on in (False, True)
+            }
+        self.slab = (
+            float(scene.heights.min()),
+            float(max(scene.heights.max(), tris[..., 2][textured[::3]].max(initial=-np.inf))),
         )
         size = (cam.width, cam.height)
         self.radiance_tex = ctx.texture(size, 4, dtype="f4")  # rgb radiance, a z-depth
@@ -138,22 +163,14 @@ class GLRenderer:
         for t in (self.radiance_tex, self.blurred_tex):
             t.filter = (moderngl.NEAREST, moderngl.NEAREST)
         if self.samples:
-            # seabed once per pixel; objects multisampled over the seabed's depth; resolve.frag
+            # seabed once per pixel; painted objects multisampled on their own; resolve.frag
+            # keeps the object samples in front of the seabed's z
             self.seabed_tex = ctx.texture(size, 4, dtype="f4")
             self.seabed_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.seabed_fbo = ctx.framebuffer([self.seabed_tex], ctx.depth_renderbuffer(size))
             self.samples_tex = ctx.texture(size, 4, samples=self.samples, dtype="f4")
             depth = ctx.depth_renderbuffer(size, samples=self.samples)
             self.scene_fbo = ctx.framebuffer([self.samples_tex], depth)
-            self.depth_prog = self._program("depth.vert", "depth.frag")
-            self.seabed_depth_vao = ctx.vertex_array(
-                self.depth_prog, [(seabed_vbo, "3f 12x", "a_position")], ibo, index_element_size=4
-            )
-            self.textured_depth_vao = (
-                None
-                if textured_vbo is None
-                else ctx.vertex_array(self.depth_prog, [(textured_vbo, "3f 24x", "a_position")])
-            )
             self.resolve_prog = self._program(
                 "post.vert", "resolve.frag", f"#define SAMPLES {self.samples}\n"
             )
@@ -171,8 +188,9 @@ class GLRenderer:
         self.projection = projection_matrix(cam)
         self._set_constant_uniforms()
 
-    def _upload_seabed_textures(self) -> None:
-        """Upload the real textures, cell tables and noise lattices; bind them to units 3+."""
+    def _upload_textures(self) -> None:
+        """Upload the real textures, cell tables and noise lattices (units 3-7) and the sensor-noise
+        field; give every program its units, the atlas's included."""
         tex = self.scene.texture
         stack = texture_stack()
         layers = self.ctx.texture_array(
@@ -190,16 +208,23 @@ class GLRenderer:
             ("u_noise", self._float_texture(tex.noise.values, False, True)),
             ("u_grain", self._float_texture(tex.grain.values, False, True)),
         ]
-        for unit, (name, t) in enumerate(textures, start=3):
-            for prog in (self.seabed_prog, self.object_prog):
+        bound = [(name, t, unit) for unit, (name, t) in enumerate(textures, start=3)]
+        bound.append(("u_atlas", self.atlas.texture, ATLAS_UNIT))
+        if "u_noise_field" in self.post_prog:
+            field = self.ctx.texture(
+                (NOISE_FIELD, NOISE_FIELD), 3, noise_field(self.seed).tobytes(), dtype="f2"
+            )
+            field.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            bound.append(("u_noise_field", field, NOISE_UNIT))
+        for name, _, unit in bound:
+            for prog in [*self.surface_progs.values(), self.atlas.program, self.post_prog]:
                 if name in prog:
                     prog[name] = unit
-            t.use(unit)
-        self._seabed_textures = textures
+        self._bound_textures = [(t, unit) for _, t, unit in bound]
 
     def _set_constant_uniforms(self) -> None:
         w, c = self.water, self.camera
-        for sp in (self.seabed_prog, self.object_prog):
+        for sp in self._scene_programs():
             sp["u_sun"] = tuple(w.sun_unit)
             sp["u_ambient"] = w.ambient
             sp["u_sun_power"] = w.sun
@@ -255,13 +280,22 @@ class GLRenderer:
         )
         return np.flatnonzero(~outside)
 
+    def _scene_programs(self) -> list[moderngl.Program]:
+        return [self.object_prog, *self.surface_progs.values()]
+
+    def _bake_views(self, views: list[np.ndarray]) -> bool:
+        """Make the albedo of the ground the views see resident in the atlas; False when a view
+        sees more ground than the atlas holds (they are then shaded directly)."""
+        boxes = [ground_box(T, self.camera, *self.slab) for T in views]
+        return all(b is not None for b in boxes) and self.atlas.make_resident(boxes)
+
     def _draw(
-        self, T_sps_view: np.ndarray, T_sps_cam: np.ndarray, camera_index: int, frame_index: int
+        self, T_sps_view: np.ndarray, T_sps_cam: np.ndarray, camera_index: int, frame_index: int, baked: bool
     ) -> None:
         ctx = self.ctx
         T_view_sps = inv_T(T_sps_view)
         lamps = lamp_positions(self.water, T_sps_cam).astype("f4").tobytes()
-        for sp in (self.object_prog, self.seabed_prog):
+        for sp in self._scene_programs():
             sp["u_clip_sps"].write(_mat(self.projection @ T_view_sps))
             sp["u_cam_sps"].write(_mat(T_view_sps))
             sp["u_view_centre"] = tuple(T_sps_view[:3, 3])
@@ -270,24 +304,17 @@ class GLRenderer:
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
         tiles = self._visible_tiles(T_view_sps)
-        for unit, (_, t) in enumerate(self._seabed_textures, start=3):
-            t.use(unit)
         if self.samples:
-            self.depth_prog["u_clip_sps"].write(_mat(self.projection @ T_view_sps))
             self.seabed_fbo.use()
             self.seabed_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            self._render(self.textured_vao)  # first: early z spares the seabed beneath
-            self._draw_tiles(self.seabed_vao, tiles)
+            self._render(self.silted_vaos[baked])  # first: early z spares the seabed beneath
+            self._draw_tiles(self.seabed_vaos[baked], tiles)
             # multisampling only inside the box where painted parts project (none: none at all)
             box = self._painted_box(T_view_sps)
             if box is not None:
                 self.scene_fbo.scissor = box
                 self.scene_fbo.use()
                 self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=box)
-                self.scene_fbo.color_mask = (False, False, False, False)
-                self._render(self.textured_depth_vao)
-                self._draw_tiles(self.seabed_depth_vao, tiles)
-                self.scene_fbo.color_mask = (True, True, True, True)
                 self.object_vao.render(moderngl.TRIANGLES)
                 self.scene_fbo.scissor = None
             ctx.disable(moderngl.DEPTH_TEST)
@@ -304,8 +331,8 @@ class GLRenderer:
             self.scene_fbo.use()
             self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             self.object_vao.render(moderngl.TRIANGLES)  # objects first: early z spares the seabed
-            self._render(self.textured_vao)
-            self._draw_tiles(self.seabed_vao, tiles)
+            self._render(self.silted_vaos[baked])
+            self._draw_tiles(self.seabed_vaos[baked], tiles)
             ctx.disable(moderngl.DEPTH_TEST)
         source = self.radiance_tex
         if self.water.blur_sigma_px > 0:
@@ -315,8 +342,8 @@ class GLRenderer:
             source = self.blurred_tex
         self.post_fbo.use()
         source.use(1)
-        if "u_noise_salt" in self.post_prog:
-            self.post_prog["u_noise_salt"] = noise_salt(self.seed, frame_index, camera_index)
+        if "u_noise_offset" in self.post_prog:
+            self.post_prog["u_noise_offset"] = noise_offset(self.seed, frame_index, camera_index)
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)
 
     def _painted_box(self, T_view_sps: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -359,13 +386,17 @@ class GLRenderer:
         """Render the left and right images and the left z-depth."""
         T_sps_cam = check_pose(T_sps_cam)
         c = self.camera
+        T_sps_right = right_camera_pose(T_sps_cam, c)
         with self.ctx:  # make this renderer's context current: several may live in one process
-            self._draw(T_sps_cam, T_sps_cam, 0, frame_index)
+            for t, unit in self._bound_textures:  # the bake pass and the scene programs read them
+                t.use(unit)
+            baked = self._bake_views([T_sps_cam, T_sps_right])
+            self._draw(T_sps_cam, T_sps_cam, 0, frame_index, baked)
             left = self._read_colour()
             rgbz = np.frombuffer(self.radiance_tex.read(), dtype=np.float32)
             z = rgbz.reshape(c.height, c.width, 4)[..., 3]
             depth = np.where(z > 0, z, np.inf).astype(np.float32)
-            self._draw(right_camera_pose(T_sps_cam, c), T_sps_cam, 1, frame_index)
+            self._draw(T_sps_right, T_sps_cam, 1, frame_index, baked)
             right = self._read_colour()
         return StereoRender(left, right, depth)
 

@@ -20,7 +20,7 @@ from vcrn.sps import SpsModel, SpsObject
 
 EXTENT = (-50.0, 50.0, -30.0, 30.0)
 GRID_STEP = 0.1  # metres
-TILE_CELLS = 100  # seabed cells per GL draw tile side (10 m)
+TILE_CELLS = 25  # seabed cells per GL draw tile side (2.5 m: a view draws little it does not see)
 N_ROCKS = 450
 ROCK_CLEARANCE = 2.5  # metres kept free of rocks around each object's footprint
 

@@ -11,22 +11,25 @@ evaluated at the vertices and interpolated over each triangle)::
     I_c = J_c exp(-beta_D,c r) + B_inf,c (1 - exp(-beta_B,c r))
 
 then a small Gaussian blur, vignetting ``(1 + |xy/z|^2)^-2v`` (cos^4 law for v = 1), sensor noise
-``sigma^2 = read^2 + shot * I`` (Gaussian, from an integer hash of pixel, camera, seed and frame
-so that both paths draw the same noise), gamma 1/2.2 and 8-bit quantisation.
+``sigma^2 = read^2 + shot * I`` (Gaussian: a window of a seeded standard-normal field, at an
+offset hashed from camera, seed and frame, so that both paths draw the same noise and GL reads it
+with one fetch per pixel), gamma 1/2.2 and 8-bit quantisation.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
 from vcrn.errors import InputError
-from vcrn.sim.texture import lowbias32, unit_float
+from vcrn.sim.texture import lowbias32
 
 BLUR_RADIUS = 2  # the separable blur has 2R+1 taps per axis; sigma 0 means no blur
 GAMMA = 1.0 / 2.2
 LAMP_CONE = 2  # lamp beam falloff cos^2 of the angle from its axis (fixed in scene.frag)
+NOISE_FIELD = 2048  # side of the sensor-noise field (a power of two, larger than an image)
 
 
 @dataclass(frozen=True)
@@ -152,21 +155,30 @@ def vertex_light(
     return gain, np.asarray(water.veiling_light) * (1.0 - np.exp(-beta_b * r))
 
 
+@cache
+def noise_field(seed: int) -> np.ndarray:
+    """The seed's standard-normal field (NOISE_FIELD, NOISE_FIELD, 3), float16 as GL stores it."""
+    rng = np.random.default_rng([seed & 0xFFFFFFFF, 0x5E4503])
+    return rng.standard_normal((NOISE_FIELD, NOISE_FIELD, 3), dtype=np.float32).astype(np.float16)
+
+
+def noise_offset(seed: int, frame_index: int, camera_index: int) -> tuple[int, int]:
+    """Where in the field one image's noise window starts (x, y)."""
+    salt = noise_salt(seed, frame_index, camera_index)
+    return salt % NOISE_FIELD, (salt // NOISE_FIELD) % NOISE_FIELD
+
+
 def gaussian_noise(shape: tuple[int, int], camera_index: int, seed: int, frame_index: int) -> np.ndarray:
-    """Standard normal noise (H, W, 3) from a hash of pixel, channel, camera, seed and frame."""
+    """Standard normal noise (H, W, 3): the field's window for this camera, seed and frame."""
     h, w = shape
-    frame_salt = np.uint32(noise_salt(seed, frame_index, camera_index))
-    px = np.arange(w, dtype=np.uint32)[None, :, None]
-    py = np.arange(h, dtype=np.uint32)[:, None, None]
-    ch = np.arange(3, dtype=np.uint32)[None, None, :]
-    base = lowbias32(px + lowbias32(py ^ frame_salt)) + ch * np.uint32(2)
-    u1 = (unit_float(lowbias32(base)) * 16777216.0 + 0.5) / 16777216.0
-    u2 = unit_float(lowbias32(base + np.uint32(1)))
-    return np.sqrt(-2.0 * np.log(u1)) * np.cos(6.2831853 * u2)
+    ox, oy = noise_offset(seed, frame_index, camera_index)
+    rows = (np.arange(h) + oy) % NOISE_FIELD
+    cols = (np.arange(w) + ox) % NOISE_FIELD
+    return noise_field(seed)[rows[:, None], cols[None, :]].astype(np.float64)
 
 
 def noise_salt(seed: int, frame_index: int, camera_index: int) -> int:
-    """The per-image salt the GL post-process shader receives (same as in ``gaussian_noise``)."""
+    """A hash of seed, frame and camera: where an image's noise window starts."""
     return int(
         lowbias32(
             np.uint32(seed & 0xFFFFFFFF)

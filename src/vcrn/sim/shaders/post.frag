@@ -7,17 +7,9 @@ uniform vec4 u_intrinsics;  // fx, fy, cx, cy
 uniform float u_vignetting;
 uniform float u_read_noise;
 uniform float u_shot_noise;
-uniform uint u_noise_salt;
+uniform sampler2D u_noise_field;  // RGB16F standard normal, NOISE_FIELD square
+uniform ivec2 u_noise_offset;
 out vec4 f_colour;
-
-uint lowbias32(uint x) {
-    x ^= x >> 16u;
-    x *= 0x7feb352du;
-    x ^= x >> 15u;
-    x *= 0x846ca68bu;
-    x ^= x >> 16u;
-    return x;
-}
 
 vec3 radiance_at(ivec2 p) {
     vec4 t = texelFetch(u_radiance, p, 0);
@@ -40,14 +32,8 @@ void main() {
     img *= pow(1.0 + dot(xn, xn), -2.0 * u_vignetting);
 #endif
 #ifdef NOISE
-    uint base = lowbias32(uint(p.x) + lowbias32(uint(p.y) ^ u_noise_salt));
-    for (int c = 0; c < 3; ++c) {
-        uint h = base + uint(2 * c);
-        float u1 = (float(lowbias32(h) >> 8u) + 0.5) / 16777216.0;
-        float u2 = float(lowbias32(h + 1u) >> 8u) / 16777216.0;
-        float g = sqrt(-2.0 * log(u1)) * cos(6.2831853 * u2);
-        img[c] += sqrt(u_read_noise * u_read_noise + u_shot_noise * max(img[c], 0.0)) * g;
-    }
+    vec3 g = texelFetch(u_noise_field, (p + u_noise_offset) & (NOISE_FIELD - 1), 0).rgb;
+    img += sqrt(u_read_noise * u_read_noise + u_shot_noise * max(img, 0.0)) * g;
 #endif
     f_colour = vec4(pow(clamp(img, 0.0, 1.0), vec3(1.0 / 2.2)), 1.0);
 }

@@ -1,6 +1,7 @@
-// Multisample resolve: the objects were drawn with SAMPLES samples per pixel over the seabed's
-// depth, the seabed once per pixel. Each uncovered sample shows the seabed (or the veiling light
-// where nothing was drawn); alpha gets the nearest object sample's z-depth, else the seabed's.
+// Multisample resolve: the painted objects were drawn with SAMPLES samples per pixel (their z in
+// alpha, 0 where none), the seabed and textured parts once per pixel. A sample shows the object
+// where one covers it in front of the seabed's z at that pixel, else the seabed (or the veiling
+// light where nothing was drawn); alpha gets the nearest shown object sample's z, else the seabed's.
 uniform sampler2DMS u_samples;
 uniform sampler2D u_seabed;
 uniform vec3 u_b_inf;
@@ -10,12 +11,14 @@ void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
     vec4 ground = texelFetch(u_seabed, p, 0);
     vec3 behind = ground.a > 0.0 ? ground.rgb : u_b_inf;
+    float ground_z = ground.a > 0.0 ? ground.a : 1e30;
     vec3 acc = vec3(0.0);
     float z = 1e30;
     for (int k = 0; k < SAMPLES; ++k) {
         vec4 t = texelFetch(u_samples, p, k);
-        acc += t.a > 0.0 ? t.rgb : behind;
-        z = t.a > 0.0 ? min(z, t.a) : z;
+        bool front = t.a > 0.0 && t.a < ground_z;
+        acc += front ? t.rgb : behind;
+        z = front ? min(z, t.a) : z;
     }
     f_radiance = vec4(acc / float(SAMPLES), z < 1e30 ? z : ground.a);
 }

@@ -1,6 +1,7 @@
 // Radiance of one surface fragment: albedo times the interpolated light gain plus backscatter.
-// render_gl.py prepends #version and seabed.glsl, and for the seabed TEXTURED. An object colour
-// below zero codes a textured part (objects.textured): the silted seabed texture times the tint.
+// render_gl.py prepends #version and, for the seabed (SEABED) and the objects' textured parts
+// (SILTED), seabed.glsl. A textured part's colour is minus its tint (objects.textured): the
+// silted seabed texture times the tint.
 in vec3 v_world;
 in vec3 v_colour;
 in vec3 v_gain;
@@ -9,10 +10,12 @@ in float v_z;
 out vec4 f_radiance;  // rgb: radiance after the water; a: z-depth (0 where nothing was drawn)
 
 void main() {
-#ifdef TEXTURED
-    vec3 albedo = seabed_albedo(v_world.xy);
+#if defined(SEABED)
+    vec3 albedo = surface_albedo(v_world.xy);
+#elif defined(SILTED)
+    vec3 albedo = -v_colour * silted_albedo(v_world.xy);
 #else
-    vec3 albedo = v_colour.r < 0.0 ? -v_colour * silted_albedo(v_world.xy) : v_colour;
+    vec3 albedo = v_colour;
 #endif
     f_radiance = vec4(albedo * v_gain + v_backscatter, v_z);
 }

@@ -27,6 +27,7 @@ float cell_layer(vec2 p, float cell, ivec2 origin, sampler2D table) {
         vec2 c = i0 + o;
         vec2 wo = mix(1.0 - s, s, o);
         float w = wo.x * wo.y;
+        if (w <= 0.0) continue;
         ivec2 t = clamp(ivec2(c) - origin, ivec2(0), last);
         vec4 a = texelFetch(table, t, 0);
         vec2 d = p - (c + 0.5) * cell;
@@ -51,6 +52,25 @@ vec3 seabed_albedo(vec2 p) {
     return clamp(grey * mix(SAND_A, SAND_B, hue), 0.0, 1.0);
 }
 
+#ifdef BAKED
+// The same albedo read back from the atlas that albedo_atlas.py bakes: the atlas wraps around the
+// world, so tile (i, j) sits in slot (i mod n, j mod n); one bilinear fetch inside the slot, whose
+// border texels make the seams exact.
+uniform sampler2D u_atlas;  // RGBA8, LINEAR
+
+vec3 surface_albedo(vec2 p) {
+    vec2 g = p / ALBEDO_TILE;
+    vec2 tile = floor(g);
+    vec2 slot = mod(tile, float(SLOTS_PER_SIDE));
+    vec2 texel = slot * float(SLOT_TEXELS) + 1.0 + (g - tile) * float(SLOT_TEXELS - 2);
+    return textureLod(u_atlas, texel / float(SLOT_TEXELS * SLOTS_PER_SIDE), 0.0).rgb;
+}
+#else
+vec3 surface_albedo(vec2 p) {
+    return seabed_albedo(p);
+}
+#endif
+
 vec3 silted_albedo(vec2 p) {
-    return SILT_GREY + SILT_CONTRAST * (seabed_albedo(p) - SILT_GREY);
+    return SILT_GREY + SILT_CONTRAST * (surface_albedo(p) - SILT_GREY);
 }
