@@ -9,9 +9,11 @@ from vcrn.geometry import (
     average_transforms,
     exp_so3,
     inv_T,
+    log_so3,
     make_T,
     quat_xyzw_from_R,
     rotation_angle_deg,
+    skew,
     tq_from_T,
     transform_points,
     umeyama,
@@ -73,3 +75,10 @@ def test_average_transforms_and_angle():
     mean = average_transforms([T1, T2])
     assert np.isclose(rotation_angle_deg(mean[:3, :3]), np.degrees(0.2), atol=1e-6)
     assert np.allclose(mean[:3, 3], [2, 0, 0])
+
+
+@given(vec, vec)
+def test_log_so3_inverts_exp_so3_and_skew_is_the_cross_product(w, v):
+    w = w * 0.5  # below pi
+    assert np.allclose(log_so3(exp_so3(w)), w, atol=1e-9)
+    assert np.allclose(skew(v) @ w, np.cross(v, w))

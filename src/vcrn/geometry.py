@@ -71,6 +71,16 @@ def exp_so3(w: Array) -> Array:
     return Rotation.from_rotvec(np.asarray(w, dtype=float)).as_matrix()
 
 
+def log_so3(R: Array) -> Array:
+    """Rotation vector (axis * angle, radians) of a rotation matrix: the inverse of ``exp_so3``."""
+    return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
+
+
+def skew(v: Array) -> Array:
+    """The cross-product matrix: ``skew(v) @ x == np.cross(v, x)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def umeyama(src: Array, dst: Array, with_scale: bool = False) -> tuple[Array, float]:
     """Least-squares similarity/rigid fit ``dst ~ s R src + t`` (Umeyama 1991).
 

@@ -9,7 +9,9 @@ a direct recognition carries the estimate into the object and SPS frames (eq. 3-
 ``T_sps_w1`` fitted from positions known in both frames (eq. 15) gives SPS coordinates afterwards
 (eq. 16, approach 1) unless the last object reference predicts a smaller error (eq. 17,
 approach 2). Every estimate carries a predicted standard deviation: the reference's own plus a
-drift rate times the distance flown since.
+drift rate times the distance flown since; the orientation carries one too, so that a PR1
+reference is fused with the chain by covariance (``pose_fusion``) rather than replacing it: the
+reference resets the position, the chain keeps the heading where it knows it better.
 
 Nothing here reads ground truth. This is the only module that knows the paper's segment logic.
 """
@@ -31,6 +33,7 @@ from vcrn.geometry import average_transforms, inv_T, transform_points
 from vcrn.network.points import FilmingParameters, FrameFeatures, PointSummary, ReferencePoint, Run
 from vcrn.network.store import NetworkStore
 from vcrn.odometry import OdometryConfig, StereoOdometry
+from vcrn.pose_fusion import fuse_poses, isotropic_covariance, world_covariance
 from vcrn.recognition import recognize
 from vcrn.registration import register
 from vcrn.sps import SpsModel
@@ -42,6 +45,7 @@ class NavigatorConfig:
 
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
     drift_per_m: float = 0.01  # predicted sigma growth per metre flown since the last reference
+    rotation_drift_deg_per_m: float = 0.01  # the same for the orientation
     reference_sigma_m: float = 0.01  # sigma a registration adds to its reference point's
     survey_pr1_distance_m: float = 6.0  # the survey forms PR1s on its first metres only (accurate)
     pr1_spacing_m: float = 1.0  # footprints overlapping along the path
@@ -83,6 +87,7 @@ class Anchor:
     T_w2_cam: np.ndarray  # the VO pose at ``index``, to chain the motion since
     sigma_m: float
     distance_m: float  # distance flown at ``index``
+    sigma_rotation_rad: float = 0.0
 
     def pose(self, T_w2_cam: np.ndarray) -> np.ndarray:
         """The current pose in the target frame: anchor pose times the VO motion since."""
@@ -159,6 +164,18 @@ class Navigator:
     def _sigma(self, anchor: Anchor) -> float:
         return anchor.sigma_m + self.config.drift_per_m * (self.distance - anchor.distance_m)
 
+    def _sigma_rotation(self, anchor: Anchor) -> float:
+        rate = np.radians(self.config.rotation_drift_deg_per_m)
+        return anchor.sigma_rotation_rad + rate * (self.distance - anchor.distance_m)
+
+    def _point_sigma_rotation(self, pr: ReferencePoint) -> float:
+        """A stored point's orientation sigma, by the drift model that gave its position sigma."""
+        c = self.config
+        return np.radians(c.rotation_drift_deg_per_m) * pr.sigma_m / c.drift_per_m
+
+    def _reference_sigma_rotation(self, pr: ReferencePoint, result) -> float:
+        return self._point_sigma_rotation(pr) + np.radians(result.sigma_rotation_deg)
+
     def _w1_pose(self, T_w2: np.ndarray) -> tuple[np.ndarray | None, float | None]:
         if self.w1 is None:
             return None, None
@@ -201,11 +218,12 @@ class Navigator:
         result = register(features, pr.features, self.camera)
         if result.accepted:
             T_w1_w2 = pr.T_w1_pr @ result.T_ref_cur @ inv_T(T_w2)
-            self._link(T_w1_w2, "start-pair", k, pr, T_w2, result.sigma_position_m)
+            sigma_rotation = self._reference_sigma_rotation(pr, result)
+            self._link(T_w1_w2, "start-pair", k, pr, T_w2, result.sigma_position_m, sigma_rotation)
         self._event(k, frame, "start-link", pr, result.accepted, result.reason, result)
 
-    def _link(self, T_w1_w2, method: str, k: int, pr: ReferencePoint, T_w2, sigma_m: float) -> None:
-        self.w1 = Anchor(k, T_w1_w2 @ T_w2, T_w2, pr.sigma_m + sigma_m, self.distance)
+    def _link(self, T_w1_w2, method: str, k: int, pr: ReferencePoint, T_w2, sigma_m, sigma_rotation) -> None:
+        self.w1 = Anchor(k, T_w1_w2 @ T_w2, T_w2, pr.sigma_m + sigma_m, self.distance, sigma_rotation)
         self.store.update_run_link(self.run.id, T_w1_w2, method, position_index=k, point_id=pr.id)
 
     def _reference(self, k, frame, T_w2, features, rough) -> None:
@@ -239,10 +257,12 @@ class Navigator:
             if result.accepted:
                 before = self._w1_pose(T_w2)[0]
                 T_w1_cur = pr.T_w1_pr @ result.T_ref_cur
-                if kind == "PR1" or self.w1 is None:
-                    if self.w1 is None:
-                        self._link(T_w1_cur @ inv_T(T_w2), "reference-point", k, pr, T_w2, sigma)
-                    self.w1 = Anchor(k, T_w1_cur, T_w2, pr.sigma_m + sigma, self.distance)
+                sigma_rotation = self._reference_sigma_rotation(pr, result)
+                if self.w1 is None:
+                    self._link(T_w1_cur @ inv_T(T_w2), "reference-point", k, pr, T_w2, sigma, sigma_rotation)
+                elif kind == "PR1":
+                    T_w1_cur, sigma_rotation = self._fused(T_w2, pr, result)
+                    self.w1 = Anchor(k, T_w1_cur, T_w2, pr.sigma_m + sigma, self.distance, sigma_rotation)
                 if kind == "PR2" and self.sps is not None:
                     # eq. 3-5: into the object frame with the stored T_obj_pr, then the SPS frame
                     T_sps_cur = self.sps.get(pr.object_id).T @ pr.T_obj_pr @ result.T_ref_cur
@@ -250,6 +270,18 @@ class Navigator:
                 self._event(k, frame, kind, pr, True, result.reason, result, before, T_w1_cur)
                 return
             self._event(k, frame, kind, pr, False, result.reason, result)
+
+    def _fused(self, T_w2, pr: ReferencePoint, result) -> tuple[np.ndarray, float]:
+        """The chain's pose and a PR1 reference's, fused by covariance; with the fused
+        orientation sigma (the position keeps the reference's predicted sigma). The reference
+        adds to the registration's covariance its point's own and the floor every registration
+        gets (``reference_sigma_m``)."""
+        chain = isotropic_covariance(self._sigma(self.w1), self._sigma_rotation(self.w1))
+        measured = world_covariance(pr.T_w1_pr, result.T_ref_cur, result.covariance)
+        own = np.hypot(pr.sigma_m, self.config.reference_sigma_m)
+        measured += isotropic_covariance(own, self._point_sigma_rotation(pr))
+        T, cov = fuse_poses(self.w1.pose(T_w2), chain, pr.T_w1_pr @ result.T_ref_cur, measured)
+        return T, float(np.sqrt(np.linalg.eigvalsh(cov[3:, 3:])[-1]))
 
     def _loaded(self, point_id: int) -> ReferencePoint:
         """A stored point, read once per run (stored points never change; runs revisit them)."""
@@ -393,6 +425,7 @@ class Navigator:
                 inliers=int(result.inliers),
                 residual=float(result.rms_m),
                 sigma=float(result.sigma_position_m),
+                sigma_rotation_deg=float(result.sigma_rotation_deg),
             )
         if before is not None:
             event["T_before"] = before.tolist()

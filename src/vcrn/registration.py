@@ -36,7 +36,7 @@ from typing import Protocol
 import numpy as np
 
 from vcrn.camera import StereoCamera
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points, umeyama
+from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, skew, transform_points, umeyama
 from vcrn.registration_kernels import all_pairs_nearest, descriptor_words, nearest_in_radius, windowed_costs
 
 _RANSAC_BATCH = 50
@@ -544,7 +544,7 @@ def _pose_sigmas(T: np.ndarray, covariance: np.ndarray) -> tuple[float, float]:
     t = T[:3, 3]
     A = np.zeros((3, 6))
     A[:, :3] = np.eye(3)
-    A[:, 3:] = -np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+    A[:, 3:] = -skew(t)
     cov_position = A @ covariance @ A.T
     sigma_position = float(np.sqrt(max(np.linalg.eigvalsh(cov_position)[-1], 0.0)))
     sigma_rotation = float(np.degrees(np.sqrt(max(np.linalg.eigvalsh(covariance[3:, 3:])[-1], 0.0))))
