@@ -153,6 +153,8 @@ class GLRenderer:
                 on: ctx.vertex_array(self.surface_progs["silted", on], [(textured_vbo, *layout)])
                 for on in (False, True)
             }
+        # the z range of every textured surface (seabed, silted parts): the ground a view can
+        # show lies in this slab, so its tiles are the ones the atlas must hold (ground_box)
         self.slab = (
             float(scene.heights.min()),
             float(max(scene.heights.max(), tris[..., 2][textured[::3]].max(initial=-np.inf))),
