@@ -257,8 +257,8 @@ class Navigator:
             if result.accepted:
                 before = self._w1_pose(T_w2)[0]
                 T_w1_cur = pr.T_w1_pr @ result.T_ref_cur
-                sigma_rotation = self._reference_sigma_rotation(pr, result)
                 if self.w1 is None:
+                    sigma_rotation = self._reference_sigma_rotation(pr, result)
                     self._link(T_w1_cur @ inv_T(T_w2), "reference-point", k, pr, T_w2, sigma, sigma_rotation)
                 elif kind == "PR1":
                     T_w1_cur, sigma_rotation = self._fused(T_w2, pr, result)
