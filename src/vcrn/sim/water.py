@@ -163,8 +163,13 @@ def noise_field(seed: int) -> np.ndarray:
 
 
 def noise_offset(seed: int, frame_index: int, camera_index: int) -> tuple[int, int]:
-    """Where in the field one image's noise window starts (x, y)."""
-    salt = noise_salt(seed, frame_index, camera_index)
+    """Where in the field one image's noise window starts (x, y): a hash of seed, frame and camera."""
+    salt = int(
+        lowbias32(
+            np.uint32(seed & 0xFFFFFFFF)
+            ^ lowbias32(np.uint32(frame_index & 0xFFFFFFFF) + np.uint32(camera_index))
+        )
+    )
     return salt % NOISE_FIELD, (salt // NOISE_FIELD) % NOISE_FIELD
 
 
@@ -175,16 +180,6 @@ def gaussian_noise(shape: tuple[int, int], camera_index: int, seed: int, frame_i
     rows = (np.arange(h) + oy) % NOISE_FIELD
     cols = (np.arange(w) + ox) % NOISE_FIELD
     return noise_field(seed)[rows[:, None], cols[None, :]].astype(np.float64)
-
-
-def noise_salt(seed: int, frame_index: int, camera_index: int) -> int:
-    """A hash of seed, frame and camera: where an image's noise window starts."""
-    return int(
-        lowbias32(
-            np.uint32(seed & 0xFFFFFFFF)
-            ^ lowbias32(np.uint32(frame_index & 0xFFFFFFFF) + np.uint32(camera_index))
-        )
-    )
 
 
 def post_process(
