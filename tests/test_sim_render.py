@@ -166,9 +166,8 @@ def test_albedo_atlas_bakes_only_the_tiles_its_slots_lack(monkeypatch):
     def compile_bake(defines: str):
         programs.append(defines)
         return ctx.program(
-            vertex_shader="#version 330\nuniform float u_atlas_texels; in vec2 a_tile_origin;"
-            "in vec2 a_slot_origin; void main() { gl_Position = vec4(a_tile_origin + a_slot_origin"
-            " + u_atlas_texels, 0.0, 1.0); }",
+            vertex_shader="#version 330\nin vec2 a_tile_origin; in vec2 a_slot_origin;"
+            "void main() { gl_Position = vec4(a_tile_origin + a_slot_origin, 0.0, 1.0); }",
             fragment_shader="#version 330\nout vec4 f; void main() { f = vec4(1.0); }",
         )
 

@@ -52,7 +52,6 @@ class AlbedoAtlas:
         """``compile_bake`` builds ``bake.vert`` + ``bake.frag`` with the given ``#define`` lines."""
         self.ctx = ctx
         self.program = compile_bake(self.glsl_defines())
-        self.program["u_atlas_texels"] = float(ATLAS_TEXELS)
         self.texture = ctx.texture((ATLAS_TEXELS, ATLAS_TEXELS), 4)
         self.texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.fbo = ctx.framebuffer([self.texture])
