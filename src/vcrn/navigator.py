@@ -47,7 +47,9 @@ class NavigatorConfig:
     drift_per_m: float = 0.01  # predicted sigma growth per metre flown since the last reference
     rotation_drift_deg_per_m: float = 0.01  # the same for the orientation
     reference_sigma_m: float = 0.01  # sigma a registration adds to its reference point's
-    survey_pr1_distance_m: float = 6.0  # the survey forms PR1s on its first metres only (accurate)
+    # the survey forms PR1s on its first metres only, where its drift is small: 25 s at 0.5 m/s,
+    # as the survey (PR1s on its first 20-30 s) and the paper's (positions 9 and 18 s)
+    survey_pr1_distance_m: float = 12.5
     pr1_spacing_m: float = 1.0  # footprints overlapping along the path
     inspection_pr1_max_sigma_m: float = 0.04  # later runs add PR1s where they are this accurate
     reference_every: int = 1  # positions between referencing attempts
