@@ -18,6 +18,8 @@ def test_vo_on_warped_texture_is_accurate_and_deterministic():
     seq = WarpedTextureSequence(WarpedTextureConfig(width=640, height=480, frames=20))
     runs = [list(run_odometry(seq)) for _ in range(2)]
     assert all(s.status != "failed" for s in runs[0])
+    for s in runs[0][1:]:  # the pose inliers, as rows of the position's features
+        assert len(s.inlier_features) == s.inliers and s.inlier_features.max() < len(s.features)
     a, b = (trajectory_of(r) for r in runs)
     assert np.array_equal(a.poses, b.poses), "two runs must give identical output"
     est, gt = metrics.associate(a, seq.ground_truth_in_first_camera())

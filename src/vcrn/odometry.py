@@ -86,6 +86,7 @@ class OdometryStep:
     time_ms: float
     features: StereoFeatures
     reason: str = ""
+    inlier_features: np.ndarray = field(default_factory=lambda: np.empty(0, np.intp))  # rows of features
 
 
 class LandmarkMap:
@@ -189,6 +190,7 @@ class StereoOdometry:
             ms,
             feats,
             reason,
+            inlier_ft,
         )
 
     def _track(self, feats: StereoFeatures, left: np.ndarray, T_w_prev: np.ndarray):
