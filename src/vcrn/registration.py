@@ -36,7 +36,8 @@ from typing import Protocol
 import numpy as np
 
 from vcrn.camera import StereoCamera
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, skew, transform_points, umeyama
+from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points, umeyama
+from vcrn.pose_fusion import world_covariance
 from vcrn.registration_kernels import all_pairs_nearest, descriptor_words, nearest_in_radius, windowed_costs
 
 _RANSAC_BATCH = 50
@@ -538,14 +539,10 @@ def information_centred(q: np.ndarray, W: np.ndarray) -> np.ndarray:
 
 def _pose_sigmas(T: np.ndarray, covariance: np.ndarray) -> tuple[float, float]:
     """Largest standard deviations of the current camera's position (metres) and orientation
-    (degrees) in the reference frame. The camera origin ``t`` moves by ``rho + phi x t``."""
+    (degrees) in the reference frame (``world_covariance`` with the reference as the world)."""
     if not np.all(np.isfinite(covariance)):
         return float("inf"), float("inf")
-    t = T[:3, 3]
-    A = np.zeros((3, 6))
-    A[:, :3] = np.eye(3)
-    A[:, 3:] = -skew(t)
-    cov_position = A @ covariance @ A.T
-    sigma_position = float(np.sqrt(max(np.linalg.eigvalsh(cov_position)[-1], 0.0)))
-    sigma_rotation = float(np.degrees(np.sqrt(max(np.linalg.eigvalsh(covariance[3:, 3:])[-1], 0.0))))
+    cov = world_covariance(np.eye(4), T, covariance)
+    sigma_position = float(np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0)))
+    sigma_rotation = float(np.degrees(np.sqrt(max(np.linalg.eigvalsh(cov[3:, 3:])[-1], 0.0))))
     return sigma_position, sigma_rotation
