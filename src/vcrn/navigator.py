@@ -263,7 +263,7 @@ class Navigator:
                     sigma_rotation = self._reference_sigma_rotation(pr, result)
                     self._link(T_w1_cur @ inv_T(T_w2), "reference-point", k, pr, T_w2, sigma, sigma_rotation)
                 elif kind == "PR1":
-                    T_w1_cur, sigma_rotation = self._fused(T_w2, pr, result)
+                    T_w1_cur, sigma_rotation = self._fused(T_w2, T_w1_cur, pr, result)
                     self.w1 = Anchor(k, T_w1_cur, T_w2, pr.sigma_m + sigma, self.distance, sigma_rotation)
                 if kind == "PR2" and self.sps is not None:
                     # eq. 3-5: into the object frame with the stored T_obj_pr, then the SPS frame
@@ -273,8 +273,8 @@ class Navigator:
                 return
             self._event(k, frame, kind, pr, False, result.reason, result)
 
-    def _fused(self, T_w2, pr: ReferencePoint, result) -> tuple[np.ndarray, float]:
-        """The chain's pose and a PR1 reference's, fused by covariance; with the fused
+    def _fused(self, T_w2, T_w1_ref: np.ndarray, pr: ReferencePoint, result) -> tuple[np.ndarray, float]:
+        """The chain's pose and a PR1 reference's (``T_w1_ref``), fused by covariance; with the fused
         orientation sigma (the position keeps the reference's predicted sigma). The reference
         adds to the registration's covariance its point's own and the floor every registration
         gets (``reference_sigma_m``)."""
@@ -282,7 +282,7 @@ class Navigator:
         measured = world_covariance(pr.T_w1_pr, result.T_ref_cur, result.covariance)
         own = np.hypot(pr.sigma_m, self.config.reference_sigma_m)
         measured += isotropic_covariance(own, self._point_sigma_rotation(pr))
-        T, cov = fuse_poses(self.w1.pose(T_w2), chain, pr.T_w1_pr @ result.T_ref_cur, measured)
+        T, cov = fuse_poses(self.w1.pose(T_w2), chain, T_w1_ref, measured)
         return T, float(np.sqrt(np.linalg.eigvalsh(cov[3:, 3:])[-1]))
 
     def _loaded(self, point_id: int) -> ReferencePoint:
