@@ -7,8 +7,8 @@ from vcrn import metrics
 from vcrn.datasets import open_dataset
 from vcrn.datasets.base import StereoFrame
 from vcrn.datasets.formats import read_tum
-from vcrn.geometry import rotation_angle_deg
-from vcrn.odometry import OdometryConfig, run_odometry, trajectory_of
+from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
+from vcrn.odometry import Bearings, OdometryConfig, run_odometry, sampson_distances, trajectory_of
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
 
 from conftest import shared_path
@@ -64,6 +64,71 @@ def test_vo_divides_out_a_camera_fixed_light_pattern():
     assert errors[0.0] > 0.05
 
 
+class StereoStrip:
+    """A sequence whose right image keeps its texture in one column strip only: stereo depth
+    exists there alone, as over a featureless mattress with a sliver of seabed in view."""
+
+    def __init__(self, seq: WarpedTextureSequence, columns: tuple[int, int]) -> None:
+        self.seq, self.camera, self.columns = seq, seq.camera, columns
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+    def __getitem__(self, i: int) -> StereoFrame:
+        f = self.seq[i]
+        right = f.right.copy()
+        right[:, : self.columns[0]] = 128
+        right[:, self.columns[1] :] = 128
+        return StereoFrame(f.index, f.timestamp, f.left, right)
+
+    def ground_truth_in_first_camera(self):
+        return self.seq.ground_truth_in_first_camera()
+
+
+def test_keypoints_without_depth_keep_a_strip_of_stereo_points_on_track():
+    """With stereo depth in an 80 px strip only, the epipolar residuals of the keypoints outside it
+    hold the pose; without them (weightless) the strip alone lets it swing by decimetres."""
+    seq = StereoStrip(
+        WarpedTextureSequence(WarpedTextureConfig(width=640, height=480, frames=30)), (280, 360)
+    )
+    errors = {}
+    for sigma in (OdometryConfig().bearing_sigma_px, 1e6):
+        steps = list(run_odometry(seq, OdometryConfig(bearing_sigma_px=sigma)))
+        assert all(s.status != "failed" for s in steps)
+        assert np.mean([s.features.has_depth.mean() for s in steps]) < 0.25
+        est, gt = metrics.associate(trajectory_of(steps), seq.ground_truth_in_first_camera())
+        errors[sigma] = metrics.position_errors(est, gt).max()
+    assert errors[OdometryConfig().bearing_sigma_px] < 0.08
+    assert errors[1e6] > 0.5
+
+
+def test_sampson_distance_and_its_jacobian():
+    """Zero for a pair consistent with the motion, the pixel offset across the epipolar line
+    for a shifted one, and a numeric Jacobian that predicts the change under a small twist."""
+    rng = np.random.default_rng(3)
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    T_w_prev = make_T(exp_so3([0.02, -0.01, 0.3]), [0.1, 0.2, 0.0])
+    T_w_cur = T_w_prev @ make_T(exp_so3([0.01, 0.02, -0.05]), [0.4, 0.05, 0.02])
+    p_prev = np.column_stack([rng.uniform(-2, 2, (50, 2)), rng.uniform(3, 6, 50)])
+    p_cur = transform_points(inv_T(T_w_cur) @ T_w_prev, p_prev)
+
+    def project(p):
+        return (p[:, :2] / p[:, 2:]) @ K[:2, :2].T + K[:2, 2]
+
+    uv_prev, uv_cur = project(p_prev), project(p_cur)
+    T_cur_prev = inv_T(T_w_cur) @ T_w_prev
+    assert np.abs(sampson_distances(T_cur_prev, uv_prev, uv_cur, K)).max() < 1e-9
+    shifted = uv_cur.copy()
+    shifted[0] += [0.0, 2.0]  # the motion is mostly along x: a y shift crosses the epipolar line
+    assert abs(sampson_distances(T_cur_prev, uv_prev, shifted, K)[0]) > 1.0
+    bearings = Bearings(uv_prev, shifted, np.ones(50), T_w_prev)
+    T_cam_w = inv_T(T_w_cur)
+    s, J = bearings.residuals(T_cam_w, K)
+    xi = np.array([2e-4, -1e-4, 3e-4, 1e-4, -2e-4, 1e-4])
+    s_moved, _ = bearings.residuals(make_T(exp_so3(xi[3:]), xi[:3]) @ T_cam_w, K)
+    np.testing.assert_allclose(s_moved - s, J @ xi, atol=2e-4)
+
+
 def test_step_processes_every_nth_frame():
     seq = WarpedTextureSequence(WarpedTextureConfig(width=640, height=480, frames=12))
     steps = list(run_odometry(seq, step=3))
@@ -86,12 +151,12 @@ def test_too_few_inliers_is_reported_not_hidden():
 
 
 def test_kitti_excerpt_accuracy():
-    """Issue targets: ATE <= 5 cm (met: 4.3 cm); RPE 0.60 % (not yet: 0.79 % with the left-only
-    front end, 0.75 % with ORB on both images; guarded just above)."""
+    """Issue targets: ATE <= 5 cm and RPE <= 0.60 % (3.09 cm and 0.590 % since keypoints without
+    stereo depth add epipolar residuals; 3.33 cm and 0.728 % before)."""
     ds = open_dataset(shared_path("kitti-odometry-06-0000-0050"))
     est, gt = metrics.associate(trajectory_of(list(run_odometry(ds))), ds.ground_truth_in_first_camera())
     assert metrics.ape(est, gt).rmse <= 0.05
-    assert metrics.relative_translation_error_percent(est, gt, 10) <= 0.85
+    assert metrics.relative_translation_error_percent(est, gt, 10) <= 0.60
 
 
 def test_euroc_raw_excerpt_stays_put():

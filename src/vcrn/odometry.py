@@ -7,7 +7,11 @@ constant-velocity prediction -> refine the matched positions by KLT from their l
 error plus each landmark's Gaussian prior, landmarks eliminated by Schur complement) -> the
 landmarks take their posterior, unmatched stereo points become new landmarks. Landmarks seen over
 several positions average their depth noise down; points too far for a trusted stereo depth give
-bearing only. Poses are ``T_w_cam`` with ``w`` = the first processed camera frame.
+bearing only. Keypoints with no stereo match at all (a low-contrast or half-occluded surface, often
+most of the view over a structure) are followed by KLT into the next image and add one epipolar
+(Sampson) residual each: they constrain the rotation and the direction of travel without any
+depth, so a view whose stereo points crowd into one strip still gets its orientation right.
+Poses are ``T_w_cam`` with ``w`` = the first processed camera frame.
 """
 
 from __future__ import annotations
@@ -38,10 +42,11 @@ from vcrn.gauss_newton import (
     reduced_system,
     stereo_residuals,
 )
-from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
+from vcrn.geometry import exp_so3, inv_T, make_T, skew, transform_points
 from vcrn.trajectory import Trajectory
 
 FAR_SIGMA_FACTOR = 30.0  # disparity sigma multiplier for points too far for a trusted depth
+SUBPIXEL_LEVELS = 2  # KLT pyramid levels of the subpixel refinement of matched landmarks
 
 
 @dataclass(frozen=True)
@@ -69,6 +74,10 @@ class OdometryConfig:
     max_relative_depth_sigma: float = 0.01
     landmark_max_age: int = 3
     temporal_window_px: int = 11
+    bearing_levels: int = 2  # KLT pyramid levels when following keypoints without stereo depth
+    max_bearings: int = 600  # about this many, one per grid cell over the image
+    bearing_round_trip_px: float = 0.5  # how far a track followed back may land from its start
+    bearing_sigma_px: float = 0.15  # their epipolar residual's sigma at pyramid level 0
     seed: int = 0
 
 
@@ -87,6 +96,50 @@ class OdometryStep:
     features: StereoFeatures
     reason: str = ""
     inlier_features: np.ndarray = field(default_factory=lambda: np.empty(0, np.intp))  # rows of features
+
+
+@dataclass
+class Bearings:
+    """Keypoints without stereo depth in the previous image and where KLT found them in this one."""
+
+    uv_prev: np.ndarray  # (M, 2) pixels
+    uv_cur: np.ndarray  # (M, 2) pixels
+    sigma: np.ndarray  # (M,) pixel sigma, by pyramid level
+    T_w_prev: np.ndarray  # the previous camera's pose
+
+    def residuals(self, T_cam_w: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed Sampson distances (px) under the current pose ``T_cam_w``, and their Jacobian
+        (M, 6) for the left perturbation ``T <- exp(xi) T``, ``xi = (rho, phi)``."""
+        T = T_cam_w @ self.T_w_prev
+        R, t = T[:3, :3], T[:3, 3]
+        K_inv = np.linalg.inv(K)
+        x0 = np.column_stack([self.uv_prev, np.ones(len(self.uv_prev))])
+        x1 = np.column_stack([self.uv_cur, np.ones(len(self.uv_cur))])
+
+        F = K_inv.T @ skew(t) @ R @ K_inv
+        Fx0, Ftx1 = x0 @ F.T, x1 @ F
+        norm = np.maximum(np.sqrt(Fx0[:, 0] ** 2 + Fx0[:, 1] ** 2 + Ftx1[:, 0] ** 2 + Ftx1[:, 1] ** 2), 1e-12)
+        s = np.einsum("ni,ni->n", x1, Fx0) / norm
+        # E = [t]x R with t <- t + phi x t + rho and R <- (I + [phi]x) R, to first order: the six
+        # derivatives of E, then of the numerator and the normaliser of every distance
+        axes = [skew(e) for e in np.eye(3)]
+        dE = np.stack([a @ R for a in axes] + [skew(a @ t) @ R + skew(t) @ a @ R for a in axes])
+        dF = K_inv.T @ dE @ K_inv
+        dFx0 = x0 @ dF.transpose(0, 2, 1)  # (6, M, 3)
+        dFtx1 = x1 @ dF
+        d_norm = (
+            (dFx0[:, :, :2] * Fx0[:, :2]).sum(axis=2) + (dFtx1[:, :, :2] * Ftx1[:, :2]).sum(axis=2)
+        ) / norm
+        J = (((dFx0 * x1).sum(axis=2) - s * d_norm) / norm).T
+        return s, J
+
+
+def sampson_distances(
+    T_cur_prev: np.ndarray, uv_prev: np.ndarray, uv_cur: np.ndarray, K: np.ndarray
+) -> np.ndarray:
+    """Signed first-order distance (px) of each pixel pair from the epipolar geometry of the
+    relative pose ``T_cur_prev``."""
+    return Bearings(uv_prev, uv_cur, np.ones(len(uv_prev)), np.eye(4)).residuals(T_cur_prev, K)[0]
 
 
 class LandmarkMap:
@@ -154,6 +207,7 @@ class StereoOdometry:
         self.velocity: np.ndarray | None = None
         self.count = 0
         self.prev_left: np.ndarray | None = None
+        self.prev_feats: StereoFeatures | None = None
         self.last_inliers = 0
 
     def process(self, index: int, timestamp: float, left: np.ndarray, right: np.ndarray) -> OdometryStep:
@@ -178,6 +232,7 @@ class StereoOdometry:
         self.T_w_cam = T_w_cur
         self.count += 1
         self.prev_left = left
+        self.prev_feats = feats
         ms = (time.perf_counter() - start) * 1000.0
         return OdometryStep(
             index,
@@ -216,7 +271,8 @@ class StereoOdometry:
             return fallback, "failed", matches, lm[:0], ft[:0], "PnP RANSAC found no pose"
         T_cam_w, _ = found
         uv = self._track_subpixel(left, lm, feats, ft)
-        T_cam_w, inl, p_post, cov_post = self._refine(T_cam_w, lm, feats, ft, uv)
+        bearings = self._follow_bearings(left, T_cam_w)
+        T_cam_w, inl, p_post, cov_post = self._refine(T_cam_w, lm, feats, ft, uv, bearings)
         if inl.sum() < c.min_inliers:
             return fallback, "failed", matches, lm[:0], ft[:0], f"only {int(inl.sum())} inliers"
         self.map.update(lm[inl], p_post[inl], cov_post[inl], feats.descriptors[ft[inl]], uv[inl], self.count)
@@ -273,24 +329,69 @@ class StereoOdometry:
         recent = np.flatnonzero(self.map.last_seen[lm] == self.count - 1)
         if self.prev_left is None or len(recent) == 0:
             return uv
+        refined, found = self._klt(
+            self.prev_left, left, self.map.last_uv[lm[recent]], uv[recent], SUBPIXEL_LEVELS
+        )
+        limit = 1.0 + self.frontend.level_scale[feats.octaves[ft[recent]]]
+        ok = found & (np.linalg.norm(refined - uv[recent], axis=1) <= limit)
+        uv[recent[ok]] = refined[ok]
+        return uv
+
+    def _follow_bearings(self, left: np.ndarray, T_cam_w: np.ndarray) -> Bearings | None:
+        """The previous image's keypoints without stereo depth (at most one per grid cell, so
+        that they cover the view at a bounded cost), followed by KLT into this one from where
+        the PnP pose puts them at that image's median depth, and kept if KLT followed back lands
+        where they started."""
+        prev, c, cam = self.prev_feats, self.config, self.camera
+        if prev is None or self.prev_left is None or not prev.has_depth.any():
+            return None
+        rows = _one_per_cell(
+            prev.keypoints, ~prev.has_depth, np.sqrt(cam.width * cam.height / c.max_bearings)
+        )
+        depth = float(np.median(prev.points_cam[prev.has_depth, 2]))
+        p_prev = cam.triangulate(prev.keypoints[rows], np.full(len(rows), cam.bf / depth))
+        p_cur = transform_points(T_cam_w @ self.T_w_cam, p_prev)
+        rows, p_cur = rows[p_cur[:, 2] > 0.05], p_cur[p_cur[:, 2] > 0.05]
+        uv_prev = prev.keypoints[rows].astype(np.float32)
+        levels = c.bearing_levels
+        uv_cur, found = self._klt(self.prev_left, left, uv_prev, cam.project(p_cur), levels)
+        # on an edge or a silhouette (where stereo failed for a reason) KLT slides, and a sliding
+        # track biases the motion: followed back, it does not land where it started
+        back, found_back = self._klt(left, self.prev_left, uv_cur, uv_prev, levels)
+        ok = found & found_back & (np.linalg.norm(back - uv_prev, axis=1) <= c.bearing_round_trip_px)
+        ok &= (
+            (uv_cur[:, 0] >= 0)
+            & (uv_cur[:, 0] < cam.width)
+            & (uv_cur[:, 1] >= 0)
+            & (uv_cur[:, 1] < cam.height)
+        )
+        sigma = c.bearing_sigma_px * self.frontend.level_scale[prev.octaves[rows[ok]]]
+        return Bearings(uv_prev[ok].astype(float), uv_cur[ok].astype(float), sigma, self.T_w_cam)
+
+    def _klt(
+        self,
+        image_from: np.ndarray,
+        image_to: np.ndarray,
+        uv_from: np.ndarray,
+        guess: np.ndarray,
+        levels: int,
+    ):
+        """Pyramidal KLT of the points ``uv_from`` starting at ``guess``: positions and found mask."""
+        if len(uv_from) == 0:
+            return np.empty((0, 2), np.float32), np.empty(0, bool)
         c = self.config
-        win = (c.temporal_window_px, c.temporal_window_px)
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
-        refined, status, _ = cv2.calcOpticalFlowPyrLK(
-            self.prev_left,
-            left,
-            self.map.last_uv[lm[recent]].reshape(-1, 1, 2),
-            uv[recent].reshape(-1, 1, 2).copy(),
-            winSize=win,
-            maxLevel=2,
+        uv, status, _ = cv2.calcOpticalFlowPyrLK(
+            image_from,
+            image_to,
+            np.asarray(uv_from, np.float32).reshape(-1, 1, 2),
+            np.asarray(guess, np.float32).reshape(-1, 1, 2).copy(),
+            winSize=(c.temporal_window_px, c.temporal_window_px),
+            maxLevel=levels,
             criteria=criteria,
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
-        refined = refined.reshape(-1, 2)
-        limit = 1.0 + self.frontend.level_scale[feats.octaves[ft[recent]]]
-        ok = (status.reshape(-1) == 1) & (np.linalg.norm(refined - uv[recent], axis=1) <= limit)
-        uv[recent[ok]] = refined[ok]
-        return uv
+        return uv.reshape(-1, 2), status.reshape(-1) == 1
 
     def _refine(
         self,
@@ -299,6 +400,7 @@ class StereoOdometry:
         feats: StereoFeatures,
         ft: np.ndarray,
         uv: np.ndarray,
+        bearings: Bearings | None = None,
     ):
         """Joint Gauss-Newton over the pose and the matched landmarks.
 
@@ -306,6 +408,7 @@ class StereoOdometry:
         landmark's Gaussian prior from its past observations. Landmarks are eliminated by a
         per-point Schur complement, so a far point whose depth is poorly known may slide along
         its ray instead of pulling the translation: holding landmarks fixed biases the scale.
+        ``bearings`` add one epipolar residual each, with the same robust weights.
         Returns the pose, the inlier mask and the landmarks' posterior means and covariances.
         """
         c, cam = self.config, self.camera
@@ -328,17 +431,18 @@ class StereoOdometry:
             inl = (err2 < chi2_limit) & front
             if it == c.refine_iterations:
                 break
-            e = np.sqrt(err2 / dof)
-            if it < c.huber_iterations:
-                w = np.where(e <= c.huber_sigma, 1.0, c.huber_sigma / np.maximum(e, 1e-12))
-            else:  # Tukey: matches far off the converging pose stop pulling at all
-                w = np.clip(1.0 - (e / c.tukey_sigma) ** 2, 0.0, None) ** 2
-            w = w * front
+            w = self._robust_weights(np.sqrt(err2 / dof), it) * front
             H_cc, b_c, H_cp, H_pp, b_p = normal_equations(
                 p, T[:3, :3].copy(), r, w, scale, info_prior, p_w - mu, cam.fx, cam.fy, cam.baseline
             )
             H_pp_inv = inverse_3x3(H_pp)
             S, b = reduced_system(H_cc, b_c, H_cp, H_pp_inv, b_p)
+            if bearings is not None and len(bearings.sigma):
+                s, J = bearings.residuals(T, cam.K)
+                J /= bearings.sigma[:, None]
+                w_b = self._robust_weights(np.abs(s) / bearings.sigma, it)
+                S = S + J.T @ (w_b[:, None] * J)
+                b = b - J.T @ (w_b * s / bearings.sigma)
             try:
                 xi = np.linalg.solve(S, b)
             except np.linalg.LinAlgError:
@@ -349,6 +453,14 @@ class StereoOdometry:
             if np.linalg.norm(xi) < 1e-10:
                 break
         return T, inl, p_w, inverse_3x3(H_pp)
+
+    def _robust_weights(self, e: np.ndarray, iteration: int) -> np.ndarray:
+        """Huber weights for the first iterations, then Tukey: matches far off the converging pose
+        stop pulling at all."""
+        c = self.config
+        if iteration < c.huber_iterations:
+            return np.where(e <= c.huber_sigma, 1.0, c.huber_sigma / np.maximum(e, 1e-12))
+        return np.clip(1.0 - (e / c.tukey_sigma) ** 2, 0.0, None) ** 2
 
     def _update_map(self, feats: StereoFeatures, T_w_cam: np.ndarray, ft: np.ndarray, reset: bool) -> None:
         """Start landmarks at the current frame's stereo points that matched no landmark."""
@@ -371,6 +483,14 @@ class StereoOdometry:
             cov_w = np.einsum("ij,njk,lk->nil", R, cov_cam, R)
             self.map.add(p_w, cov_w, feats.descriptors[new], feats.keypoints[new], self.count)
         self.map.prune(self.count, c.landmark_max_age)
+
+
+def _one_per_cell(uv: np.ndarray, mask: np.ndarray, cell_px: float) -> np.ndarray:
+    """Indices of the points in ``mask``, the first one in each ``cell_px`` grid cell."""
+    rows = np.flatnonzero(mask)
+    cells = np.floor(uv[rows] / cell_px).astype(np.int64)
+    _, first = np.unique(cells[:, 0] * 1_000_003 + cells[:, 1], return_index=True)
+    return rows[np.sort(first)]
 
 
 def stereo_covariance(
