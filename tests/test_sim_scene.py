@@ -8,7 +8,7 @@ import pytest
 from vcrn.geometry import transform_points
 from vcrn.sim.objects import top_corners
 from vcrn.sim.scene import build_scene
-from vcrn.sim.texture import SeabedTexture
+from vcrn.sim.texture import BLOCK_SIZE, SeabedTexture
 from vcrn.sps import load_sps_model
 
 
@@ -115,3 +115,18 @@ def test_texture_is_not_a_shifted_copy_of_itself():
         spectrum = np.fft.fft2(base) * np.conj(np.fft.fft2(other))
         xcorr = np.real(np.fft.ifft2(spectrum)) / base.size
         assert np.abs(xcorr).max() < 0.3
+
+
+def test_mattress_shows_dark_joints_between_blocks_of_their_own_shade():
+    """The silted concrete: joints darker than the blocks they separate, blocks that differ."""
+    tex = SeabedTexture(0)
+    k = np.arange(40)
+    # along the joint at x = 0 versus along the middles of the blocks either side of it
+    y = np.linspace(-5.0, 5.0, 4000)
+    joint = tex.silted(np.zeros_like(y), y).mean(axis=-1)
+    inside = tex.silted(np.full_like(y, BLOCK_SIZE / 2), y).mean(axis=-1)
+    assert joint.mean() < 0.6 * inside.mean()
+    u = np.linspace(0.2, 0.8, 15) * BLOCK_SIZE  # inside a block, clear of its joints
+    gx, gy = np.meshgrid(u, u)
+    block_means = np.array([tex.silted(gx + i * BLOCK_SIZE, gy).mean() for i in k])
+    assert block_means.std() > 0.08 * block_means.mean()

@@ -26,14 +26,15 @@ DARK = (0.12, 0.12, 0.13)
 ORANGE = (0.9, 0.32, 0.04)
 RED = (0.65, 0.06, 0.04)
 WHITE = (0.85, 0.85, 0.83)
-MATTRESS_TINT = (0.42, 0.42, 0.45)  # concrete grey, times the silted seabed texture
+MATTRESS_TINT = (0.6, 0.6, 0.63)  # concrete grey, times the silted seabed texture
 BURY = -0.4  # z of the buried bottoms, object frame
 PAD_TOP = 0.06  # top of the concrete mattress each structure stands on (above the ripples)
 
 
 def mattress(lo: tuple[float, float], hi: tuple[float, float], T: np.ndarray | None = None) -> ConvexPart:
     """A concrete mattress (scour protection) on the seabed, grey and silted over: its top carries
-    the seafloor texture (tinted), so stereo and odometry find features on it as on real ones."""
+    the seafloor texture (tinted, faded) on blocks with dark joints (``SeabedTexture.silted``), so
+    stereo and odometry find features on it as on real ones."""
     return box((lo[0], lo[1], BURY), (hi[0], hi[1], PAD_TOP), textured(MATTRESS_TINT), T)
 
 

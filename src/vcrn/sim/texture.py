@@ -39,6 +39,12 @@ SAND_A = (0.86, 0.80, 0.62)
 SAND_B = (0.60, 0.66, 0.56)
 SILT_GREY = 0.35  # mean albedo the silt layer on a structure's textured part fades towards
 SILT_CONTRAST = 0.5  # how much of the seabed texture's contrast shows through that layer
+# a concrete mattress is a grid of blocks joined by ropes: dark joints, and a shade per block
+BLOCK_SIZE = 0.35  # metres, joint to joint (world-aligned grid)
+JOINT_WIDTH = 0.03  # metres
+JOINT_SOFTNESS = 0.004  # metres of smoothstep at each side of a joint
+JOINT_DARKENING = 0.6  # share of the albedo a joint takes away
+BLOCK_SHADE = 0.5  # blocks vary in brightness by this much (peak to peak)
 
 
 def lowbias32(x: np.ndarray) -> np.ndarray:
@@ -309,8 +315,20 @@ class SeabedTexture:
         return np.clip(grey[..., None] * tint, 0.0, 1.0)
 
     def silted(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """The texture as seen on silted concrete: contrast ``SILT_CONTRAST`` around ``SILT_GREY``."""
-        return SILT_GREY + SILT_CONTRAST * (self.albedo(x, y) - SILT_GREY)
+        """The texture as seen on a silted concrete mattress: contrast ``SILT_CONTRAST`` around
+        ``SILT_GREY``, on blocks of ``BLOCK_SIZE`` that differ in shade, with dark joints between
+        them (the corners a tracker holds on to where the silt alone shows too little)."""
+        px = np.asarray(x, dtype=np.float64)
+        py = np.asarray(y, dtype=np.float64)
+        gx, gy = px / BLOCK_SIZE, py / BLOCK_SIZE
+        fx, fy = np.abs(gx - np.floor(gx) - 0.5), np.abs(gy - np.floor(gy) - 0.5)
+        to_joint = BLOCK_SIZE * (0.5 - np.maximum(fx, fy))
+        half = JOINT_WIDTH / 2
+        joint = 1.0 - _smoothstep(half - JOINT_SOFTNESS, half + JOINT_SOFTNESS, to_joint)
+        centre_x, centre_y = (np.floor(gx) + 0.5) * BLOCK_SIZE, (np.floor(gy) + 0.5) * BLOCK_SIZE
+        shade = 1.0 + BLOCK_SHADE * (self.grain(centre_x, centre_y)[..., 0] - 0.5)
+        silt = SILT_GREY + SILT_CONTRAST * (self.albedo(px, py) - SILT_GREY)
+        return silt * (shade * (1.0 - JOINT_DARKENING * joint))[..., None]
 
     def glsl_defines(self) -> str:
         """``#define`` lines that give ``shaders/seabed.glsl`` exactly these constants."""
@@ -329,6 +347,11 @@ class SeabedTexture:
             "SAND_B": "vec3({}, {}, {})".format(*SAND_B),
             "SILT_GREY": f"{SILT_GREY!r}",
             "SILT_CONTRAST": f"{SILT_CONTRAST!r}",
+            "BLOCK_SIZE": f"{BLOCK_SIZE!r}",
+            "JOINT_WIDTH": f"{JOINT_WIDTH!r}",
+            "JOINT_SOFTNESS": f"{JOINT_SOFTNESS!r}",
+            "JOINT_DARKENING": f"{JOINT_DARKENING!r}",
+            "BLOCK_SHADE": f"{BLOCK_SHADE!r}",
             "NOISE_STEP": f"{self.noise.step!r}",
             "NOISE_ORIGIN": f"vec2({float(self.noise.i0)!r}, {float(self.noise.j0)!r})",
             "GRAIN_STEP": f"{self.grain.step!r}",

@@ -71,6 +71,15 @@ vec3 surface_albedo(vec2 p) {
 }
 #endif
 
+// texture.py's SeabedTexture.silted: blocks of a concrete mattress with dark joints
 vec3 silted_albedo(vec2 p) {
-    return SILT_GREY + SILT_CONTRAST * (surface_albedo(p) - SILT_GREY);
+    vec2 g = p / BLOCK_SIZE;
+    vec2 f = abs(g - floor(g) - 0.5);
+    float to_joint = BLOCK_SIZE * (0.5 - max(f.x, f.y));
+    float half_joint = JOINT_WIDTH / 2.0;
+    float joint = 1.0 - smoothstep(half_joint - JOINT_SOFTNESS, half_joint + JOINT_SOFTNESS, to_joint);
+    vec2 centre = (floor(g) + 0.5) * BLOCK_SIZE;
+    float shade = 1.0 + BLOCK_SHADE * (lattice(u_grain, centre, GRAIN_STEP, GRAIN_ORIGIN).r - 0.5);
+    vec3 silt = SILT_GREY + SILT_CONTRAST * (surface_albedo(p) - SILT_GREY);
+    return silt * (shade * (1.0 - JOINT_DARKENING * joint));
 }
