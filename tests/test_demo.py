@@ -1,10 +1,10 @@
 """`vcrn demo --quick` end to end: simulate the paper preset, navigate, evaluate, report; what
 the technique guarantees on the working runs.
 
-Issue 5's headline target (network RMS <= 0.35 x plain VO after the first reference) is not met:
-since the VO flattens the camera-fixed lighting, plain VO drifts only a few cm over these runs
-(quick demo: 6-8 cm RMS; the full demo: ~2 cm), and a reference cannot bring the error below its
-point's own error plus the drift since. The test asserts what holds whatever the VO's drift:
+Issue 5's headline target (network RMS <= 0.35 x plain VO after the first reference) is not met
+on every run: plain VO drifts only a few cm over these runs (quick demo: 2-5 cm RMS; the full
+demo: 1.6 cm far, 6.5 cm near, where the near run meets it), and a reference cannot bring the
+error below its point's own error plus the drift since. The test asserts what holds whatever the VO's drift:
 every run references the survey's PR1s at least twice, each accepted PR1 reference leaves the
 error within its point's true error + 3 cm (issue 5), and the network's RMS after its first
 reference exceeds plain VO's by at most 1 cm (the references' own noise). The ratio is reported."""
