@@ -354,10 +354,12 @@ class StereoOdometry:
         rows, p_cur = rows[p_cur[:, 2] > 0.05], p_cur[p_cur[:, 2] > 0.05]
         uv_prev = prev.keypoints[rows].astype(np.float32)
         levels = c.bearing_levels
-        uv_cur, found = self._klt(self.prev_left, left, uv_prev, cam.project(p_cur), levels)
+        guess = cam.project(p_cur)
+        uv_cur, found = self._klt(self.prev_left, left, uv_prev, guess, levels)
         # on an edge or a silhouette (where stereo failed for a reason) KLT slides, and a sliding
-        # track biases the motion: followed back, it does not land where it started
-        back, found_back = self._klt(left, self.prev_left, uv_cur, uv_prev, levels)
+        # track biases the motion: followed back, from a guess as far off as the forward one
+        # (not from the answer), it does not land where it started
+        back, found_back = self._klt(left, self.prev_left, uv_cur, uv_cur - (guess - uv_prev), levels)
         ok = found & found_back & (np.linalg.norm(back - uv_prev, axis=1) <= c.bearing_round_trip_px)
         ok &= (
             (uv_cur[:, 0] >= 0)
