@@ -61,6 +61,10 @@ class StereoCamera:
         z = p[:, 2]
         return np.stack([self.fx * p[:, 0] / z + self.cx, self.fy * p[:, 1] / z + self.cy], axis=1)
 
+    def in_image(self, uv: np.ndarray) -> np.ndarray:
+        """Mask of the pixel positions (N, 2) that lie inside the image."""
+        return (uv[:, 0] >= 0) & (uv[:, 0] < self.width) & (uv[:, 1] >= 0) & (uv[:, 1] < self.height)
+
     def triangulate(self, uv_left: np.ndarray, disparity: np.ndarray) -> np.ndarray:
         """Camera-frame points (N, 3) from left pixels and disparities ``x_left - x_right``."""
         uv = np.asarray(uv_left, dtype=float).reshape(-1, 2)

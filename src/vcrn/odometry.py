@@ -106,6 +106,12 @@ class Bearings:
     uv_cur: np.ndarray  # (M, 2) pixels
     sigma: np.ndarray  # (M,) pixel sigma, by pyramid level
     T_w_prev: np.ndarray  # the previous camera's pose
+    x_prev: np.ndarray = field(init=False)  # (M, 3) homogeneous pixels, built once
+    x_cur: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.x_prev = np.column_stack([self.uv_prev, np.ones(len(self.uv_prev))])
+        self.x_cur = np.column_stack([self.uv_cur, np.ones(len(self.uv_cur))])
 
     def residuals(self, T_cam_w: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed Sampson distances (px) under the current pose ``T_cam_w``, and their Jacobian
@@ -113,9 +119,7 @@ class Bearings:
         T = T_cam_w @ self.T_w_prev
         R, t = T[:3, :3], T[:3, 3]
         K_inv = np.linalg.inv(K)
-        x0 = np.column_stack([self.uv_prev, np.ones(len(self.uv_prev))])
-        x1 = np.column_stack([self.uv_cur, np.ones(len(self.uv_cur))])
-
+        x0, x1 = self.x_prev, self.x_cur
         F = K_inv.T @ skew(t) @ R @ K_inv
         Fx0, Ftx1 = x0 @ F.T, x1 @ F
         norm = np.maximum(np.sqrt(Fx0[:, 0] ** 2 + Fx0[:, 1] ** 2 + Ftx1[:, 0] ** 2 + Ftx1[:, 1] ** 2), 1e-12)
@@ -284,12 +288,7 @@ class StereoOdometry:
         p_cam = transform_points(inv_T(T_w_pred), self.map.position)
         front = np.flatnonzero(p_cam[:, 2] > 0.05)
         uv = self.camera.project(p_cam[front])
-        inside = (
-            (uv[:, 0] >= 0)
-            & (uv[:, 0] < self.camera.width)
-            & (uv[:, 1] >= 0)
-            & (uv[:, 1] < self.camera.height)
-        )
+        inside = self.camera.in_image(uv)
         front, uv = front[inside], uv[inside]
         q, t = pairs_in_windows(uv, feats.keypoints.astype(float), radius, radius)
         cost = hamming(self.map.descriptors, feats.descriptors, front[q], t)
@@ -361,12 +360,7 @@ class StereoOdometry:
         # (not from the answer), it does not land where it started
         back, found_back = self._klt(left, self.prev_left, uv_cur, uv_cur - (guess - uv_prev), levels)
         ok = found & found_back & (np.linalg.norm(back - uv_prev, axis=1) <= c.bearing_round_trip_px)
-        ok &= (
-            (uv_cur[:, 0] >= 0)
-            & (uv_cur[:, 0] < cam.width)
-            & (uv_cur[:, 1] >= 0)
-            & (uv_cur[:, 1] < cam.height)
-        )
+        ok &= cam.in_image(uv_cur)
         sigma = c.bearing_sigma_px * self.frontend.level_scale[prev.octaves[rows[ok]]]
         return Bearings(uv_prev[ok].astype(float), uv_cur[ok].astype(float), sigma, self.T_w_cam)
 

@@ -674,15 +674,7 @@ def _found_fraction(
     p = transform_points(T_cam_obj, model.points)
     front = p[:, 2] > 0.1
     uv = _project_stereo(camera, np.where(front[:, None], p, 1.0))
-    inside = (
-        front
-        & (uv[:, 0] >= 0)
-        & (uv[:, 0] < camera.width)
-        & (uv[:, 2] >= 0)
-        & (uv[:, 1] >= 0)
-        & (uv[:, 1] < camera.height)
-        & (model.height > params.min_height)
-    )
+    inside = front & camera.in_image(uv[:, :2]) & (uv[:, 2] >= 0) & (model.height > params.min_height)
     return matched / max(int(inside.sum()), 1)
 
 
