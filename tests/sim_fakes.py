@@ -75,8 +75,10 @@ class FakeRenderer:
         water: str = "coastal",
         seed: int = 0,
         backend: str = "auto",
+        T_left_right: np.ndarray | None = None,
     ):
         self.camera = camera
+        self.T_left_right = T_left_right
         self.calls: list[int] = []
         self.closed = False
 

@@ -14,12 +14,13 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from pydantic import ValidationError
 
 from vcrn.datasets import open_dataset
 from vcrn.datasets.formats import read_asl_groundtruth, read_tum
 from vcrn.errors import InputError
 from vcrn.sim.mission import OutputFolderError, simulate
-from vcrn.sim.scenario import Scenario, ScenarioError, load_scenario
+from vcrn.sim.scenario import CalibrationError, Scenario, ScenarioError, load_scenario
 from vcrn.sim.scene import build_scene
 from vcrn.sim.trajectory import plan_run
 from vcrn.sps import load_sps_model
@@ -156,6 +157,30 @@ def test_writes_the_asl_mission_layout(scene, tmp_path):
     depth = cv2.imread(str(mav0 / "depth0" / "data" / f"{stamps[0]}.png"), cv2.IMREAD_UNCHANGED)
     assert depth.dtype == np.uint16 and depth[0, 0] == 0  # inf -> 0
     assert abs(int(depth[1, 1]) - asl.poses[0, 2, 3] * 1000) <= 1  # fake depth = camera z in mm
+
+
+def test_calibration_error_films_with_the_true_rig_and_writes_the_nominal_one(scene, tmp_path):
+    """The renderer gets the erroneous rig; ``sensor.yaml`` keeps the calibration as written."""
+    scenario = small_scenario()
+    error = {"focal_scale": 0.005, "baseline_scale": -0.002, "right_rotation_deg": (0.0, 0.02, 0.0)}
+    camera = scenario.camera.model_copy(update={"calibration_error": CalibrationError(**error)})
+    _, renderers = run_small(scene, tmp_path / "sim", scenario.model_copy(update={"camera": camera}))
+    nominal = scenario.camera.stereo_camera()
+    filming = renderers[0]
+    assert filming.camera.fx == pytest.approx(1.005 * nominal.fx)
+    assert filming.camera.cx == nominal.cx
+    T = filming.T_left_right
+    assert T[:3, 3] == pytest.approx([0.998 * nominal.baseline, 0.0, 0.0])
+    assert np.degrees(np.arccos(T[0, 0])) == pytest.approx(0.02) and T[0, 2] > 0  # about y
+    cam0 = read_sensor_yaml(tmp_path / "sim" / "survey" / "mav0" / "cam0" / "sensor.yaml")
+    assert cam0["intrinsics"] == pytest.approx([nominal.fx, nominal.fy, nominal.cx, nominal.cy])
+    cam1 = read_sensor_yaml(tmp_path / "sim" / "survey" / "mav0" / "cam1" / "sensor.yaml")
+    assert np.reshape(cam1["T_BS"]["data"], (4, 4))[0, 3] == nominal.baseline
+
+
+def test_calibration_error_must_be_a_residual():
+    with pytest.raises(ValidationError, match="too large for a calibration residual"):
+        CalibrationError(right_rotation_deg=(0.0, 2.0, 0.0))
 
 
 def test_asl_reader_reads_back_camera_and_ground_truth(scene, tmp_path):

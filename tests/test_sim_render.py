@@ -8,9 +8,9 @@ import pytest
 
 from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
-from vcrn.geometry import inv_T, make_T, transform_points
+from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
 from vcrn.sim.albedo_atlas import SLOTS_PER_SIDE, TILE, AlbedoAtlas, ground_box
-from vcrn.sim.render import make_renderer, right_camera_pose
+from vcrn.sim.render import make_renderer, right_from_left
 from vcrn.sim.scene import build_scene
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # camera looking straight down, image x along SPS +x
@@ -246,7 +246,7 @@ def test_object_corners_are_found_in_the_pixels(scene, gl_none):
             )
             top = o.T[2, 3] + o.bbox_max[2]  # the camera flies `alt` above the object's top
             T = make_T(Rz(yaw) @ DOWN, (c[0] + dx, c[1] + dy, top + alt))
-            T_right = right_camera_pose(T, CAMERA)
+            T_right = T @ right_from_left(CAMERA)
             out = gl_none.render(T)
             depth_right = gl_none.render(T_right).depth
             p_sps = transform_points(o.T, o.points)
@@ -328,3 +328,21 @@ def test_multisampled_box_holds_every_painted_triangle_in_view(scene, gl_none):
     assert np.all((uv[seen] >= [x, y]) & (uv[seen] <= [x + w, y + h]))
     assert 0 < w * h < CAMERA.width * CAMERA.height
     assert gl_none._painted_box(inv_T(looking_down(scene, -40.0, 20.0, 0.0, 4.0))) is None
+
+
+def test_a_rotated_right_camera_shifts_its_image_by_f_tan_angle(scene, gl_none):
+    """A rotation of 0.2 deg about the right camera's y axis moves its image content by
+    ``fx * tan(0.2 deg)`` = 3 px to the left: the disparity bias of a calibration error. (Phase
+    correlation of rendered texture is good to about 0.1 px, so a smaller angle cannot be checked.)"""
+    angle = np.radians(0.2)
+    T_left_right = make_T(exp_so3((0.0, angle, 0.0)), (CAMERA.baseline, 0.0, 0.0))
+    rotated = make_renderer(scene, CAMERA, water="none", backend="gl", T_left_right=T_left_right)
+    try:
+        T = looking_down(scene, -25.0, 15.0, 20.0, 4.0)  # plain seafloor
+        ideal = cv2.cvtColor(gl_none.render(T).right, cv2.COLOR_RGB2GRAY).astype(np.float64)
+        moved = cv2.cvtColor(rotated.render(T).right, cv2.COLOR_RGB2GRAY).astype(np.float64)
+    finally:
+        rotated.close()
+    centre = np.s_[350:550, 500:700]  # where a rotation is a shift (the edges move 1.5x as far)
+    (dx, dy), _ = cv2.phaseCorrelate(ideal[centre], moved[centre])
+    assert dx == pytest.approx(-CAMERA.fx * np.tan(angle), abs=0.15) and abs(dy) < 0.05

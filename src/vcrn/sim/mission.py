@@ -63,10 +63,12 @@ def _default_scene_factory(seed: int) -> SceneGeometry:
     return build_scene(seed=seed)
 
 
-def _default_renderer_factory(scene: Any, camera: StereoCamera, water: str, seed: int, backend: str) -> Any:
+def _default_renderer_factory(
+    scene: Any, camera: StereoCamera, water: str, seed: int, backend: str, T_left_right: Any
+) -> Any:
     from vcrn.sim.render import make_renderer
 
-    return make_renderer(scene, camera, water=water, seed=seed, backend=backend)
+    return make_renderer(scene, camera, water=water, seed=seed, backend=backend, T_left_right=T_left_right)
 
 
 def _frames(
@@ -124,7 +126,8 @@ def simulate(
         }
     except ScenarioError as exc:
         raise ScenarioError(f"{source}: {exc}") from exc
-    camera = scenario.camera.stereo_camera()
+    camera = scenario.camera.stereo_camera()  # as calibrated: what sensor.yaml says
+    filming_camera, T_left_right = scenario.camera.filming_rig()
     rate_hz = scenario.camera.fps / every
     run_index = {r.name: i for i, r in enumerate(scenario.runs)}
 
@@ -143,7 +146,9 @@ def simulate(
             TimeRemainingColumn(),
         )
         with Progress(*columns, disable=not progress, transient=False) as bar:
-            renderer = renderer_factory(scene, camera, water=water, seed=seed, backend=backend)
+            renderer = renderer_factory(
+                scene, filming_camera, water=water, seed=seed, backend=backend, T_left_right=T_left_right
+            )
             try:
                 for name, traj in trajectories.items():
                     T_sps_cam = traj.T_sps_cam[::every]

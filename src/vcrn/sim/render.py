@@ -39,9 +39,11 @@ class Renderer(Protocol):
     def close(self) -> None: ...
 
 
-def right_camera_pose(T_sps_cam: np.ndarray, camera: StereoCamera) -> np.ndarray:
-    """``T_sps_right``: the right camera sits at ``(baseline, 0, 0)`` in the left camera frame."""
-    return T_sps_cam @ make_T(t=(camera.baseline, 0.0, 0.0))
+def right_from_left(camera: StereoCamera, T_left_right: np.ndarray | None = None) -> np.ndarray:
+    """``T_left_right``: as given, or the ideal rectified rig's ``(baseline, 0, 0)`` offset."""
+    if T_left_right is None:
+        return make_T(t=(camera.baseline, 0.0, 0.0))
+    return np.asarray(T_left_right, dtype=float)
 
 
 def check_pose(T_sps_cam: np.ndarray) -> np.ndarray:
@@ -62,8 +64,12 @@ def make_renderer(
     seed: int = 0,
     backend: str = "auto",
     antialias: bool = True,
+    T_left_right: np.ndarray | None = None,
 ) -> Renderer:
     """A renderer for this scene and camera; noise is seeded by ``(seed, frame_index)``.
+
+    ``T_left_right`` places the right camera (default: the ideal rig, ``baseline`` along x); a
+    calibration error (``CameraConfig.filming_rig``) moves it off the rectified ideal.
 
     ``antialias`` turns on 4x multisampling in GL (sub-pixel accurate edges and corners); the
     ray caster does not antialias, so the two agree pixel for pixel only with ``antialias=False``.
@@ -75,7 +81,8 @@ def make_renderer(
         try:
             from vcrn.sim.render_gl import GLRenderer
 
-            return GLRenderer(scene, camera, model, seed, samples=4 if antialias else 0)
+            samples = 4 if antialias else 0
+            return GLRenderer(scene, camera, model, seed, samples=samples, T_left_right=T_left_right)
         except Exception as exc:  # no GL context, driver or moderngl: fall back if allowed
             if backend == "gl":
                 raise
@@ -86,4 +93,4 @@ def make_renderer(
             )
     from vcrn.sim.render_raycast import RaycastRenderer
 
-    return RaycastRenderer(scene, camera, model, seed)
+    return RaycastRenderer(scene, camera, model, seed, T_left_right=T_left_right)

@@ -18,7 +18,7 @@ import numpy as np
 from vcrn.camera import StereoCamera
 from vcrn.geometry import inv_T
 from vcrn.sim.albedo_atlas import AlbedoAtlas, ground_box
-from vcrn.sim.render import StereoRender, check_pose, right_camera_pose
+from vcrn.sim.render import StereoRender, check_pose, right_from_left
 from vcrn.sim.scene import Scene
 from vcrn.sim.texture import texture_stack
 from vcrn.sim.water import NOISE_FIELD, WaterModel, lamp_positions, noise_field, noise_offset
@@ -55,13 +55,20 @@ class GLRenderer:
     """Renders stereo pairs of a scene with moderngl; see the module docstring."""
 
     def __init__(
-        self, scene: Scene, camera: StereoCamera, water: WaterModel, seed: int = 0, samples: int = 4
+        self,
+        scene: Scene,
+        camera: StereoCamera,
+        water: WaterModel,
+        seed: int = 0,
+        samples: int = 4,
+        T_left_right: np.ndarray | None = None,
     ) -> None:
         if samples not in (0, 4):
             raise ValueError(f"multisampling must be 0 (off) or 4, got {samples}")
         self.samples = samples
         self.scene = scene
         self.camera = camera
+        self.T_left_right = right_from_left(camera, T_left_right)
         self.water = water
         self.seed = seed
         self.ctx = moderngl.create_standalone_context(backend="egl")
@@ -388,7 +395,7 @@ class GLRenderer:
         """Render the left and right images and the left z-depth."""
         T_sps_cam = check_pose(T_sps_cam)
         c = self.camera
-        T_sps_right = right_camera_pose(T_sps_cam, c)
+        T_sps_right = T_sps_cam @ self.T_left_right
         with self.ctx:  # make this renderer's context current: several may live in one process
             for t, unit in self._bound_textures:  # the bake pass and the scene programs read them
                 t.use(unit)

@@ -14,7 +14,7 @@ import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from vcrn.camera import StereoCamera
-from vcrn.sim.render import StereoRender, check_pose, right_camera_pose
+from vcrn.sim.render import StereoRender, check_pose, right_from_left
 from vcrn.sim.scene import Scene
 from vcrn.sim.water import WaterModel, post_process, vertex_light
 
@@ -22,9 +22,17 @@ from vcrn.sim.water import WaterModel, post_process, vertex_light
 class RaycastRenderer:
     """Renders stereo pairs of a scene by ray casting; see the module docstring."""
 
-    def __init__(self, scene: Scene, camera: StereoCamera, water: WaterModel, seed: int = 0) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        camera: StereoCamera,
+        water: WaterModel,
+        seed: int = 0,
+        T_left_right: np.ndarray | None = None,
+    ) -> None:
         self.scene = scene
         self.camera = camera
+        self.T_left_right = right_from_left(camera, T_left_right)
         self.water = water
         self.seed = seed
         seabed_v = scene.seabed_vertices()
@@ -93,7 +101,7 @@ class RaycastRenderer:
         """Render the left and right images and the left z-depth."""
         T_sps_cam = check_pose(T_sps_cam)
         left, depth = self._view(T_sps_cam, T_sps_cam, 0, frame_index)
-        right, _ = self._view(right_camera_pose(T_sps_cam, self.camera), T_sps_cam, 1, frame_index)
+        right, _ = self._view(T_sps_cam @ self.T_left_right, T_sps_cam, 1, frame_index)
         return StereoRender(left, right, depth)
 
     def close(self) -> None:

@@ -5,7 +5,8 @@ YAML layout (metres, seconds, degrees; SPS frame, z up)::
     version: 1
     seed: 0
     water: coastal                   # none | clear | coastal | turbid
-    camera: {width: 1200, height: 900, hfov_deg: 70, baseline: 0.25, fps: 10, pitch_deg: 0}
+    camera: {width: 1200, height: 900, hfov_deg: 70, baseline: 0.25, fps: 10, pitch_deg: 0,
+             calibration_error: {focal_scale: 0.0, baseline_scale: 0.0, right_rotation_deg: [0, 0, 0]}}
     nav: {position_sigma_m: 0.3, bias_sigma_m: 0.6, bias_tau_s: 120, ...}
     runs:
       - name: survey
@@ -23,9 +24,11 @@ Checks that need the scene (waypoints on the seafloor, clearance) live in ``vcrn
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -37,6 +40,7 @@ from pydantic import (
 
 from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
+from vcrn.geometry import exp_so3, make_T
 from vcrn.yamlfile import load_yaml_model
 
 SCENARIO_VERSION = 1
@@ -52,6 +56,30 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class CalibrationError(_Strict):
+    """How the rig that films differs from the calibration written beside the images (zero: ideal).
+
+    A real rig's calibration is never exact: calibrated in a fresh-water tank and flown in sea
+    water, a flat port's effective focal length grows with the refractive index (1.333 -> 1.339,
+    +0.5 %), and the cameras' relative orientation is known to a few hundredths of a degree and
+    shifts with pressure and handling. The images are rendered with the true rig; ``sensor.yaml``
+    holds the nominal one, as a navigator would receive it.
+    """
+
+    focal_scale: float = Field(0.0, gt=-0.05, lt=0.05, description="true focal / written focal - 1")
+    baseline_scale: float = Field(0.0, gt=-0.05, lt=0.05, description="true baseline / written - 1")
+    right_rotation_deg: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="the right camera's true rotation about its x, y, z axes"
+    )
+
+    @model_validator(mode="after")
+    def _small_rotation(self) -> CalibrationError:
+        if max(abs(a) for a in self.right_rotation_deg) > 1.0:
+            angles = self.right_rotation_deg
+            raise ValueError(f"right_rotation_deg {angles} is too large for a calibration residual (> 1 deg)")
+        return self
+
+
 class CameraConfig(_Strict):
     """The stereo rig: rectified pinhole pair, frame rate and mounting on the vehicle."""
 
@@ -61,10 +89,21 @@ class CameraConfig(_Strict):
     baseline: float = Field(0.25, gt=0)
     fps: float = Field(10.0, gt=0)
     pitch_deg: float = Field(0.0, ge=-60, le=60, description="0 = straight down, + = tilted forward")
+    calibration_error: CalibrationError = CalibrationError()
 
     def stereo_camera(self) -> StereoCamera:
-        """The rig as a ``StereoCamera``."""
+        """The rig as calibrated: the ``StereoCamera`` written into the mission's ``sensor.yaml``."""
         return StereoCamera.from_fov(self.width, self.height, self.hfov_deg, self.baseline)
+
+    def filming_rig(self) -> tuple[StereoCamera, np.ndarray]:
+        """The rig that renders the images: its intrinsics and ``T_left_right``, calibration error applied."""
+        nominal = self.stereo_camera()
+        err = self.calibration_error
+        scale = 1.0 + err.focal_scale
+        camera = replace(nominal, fx=nominal.fx * scale, fy=nominal.fy * scale)
+        baseline = nominal.baseline * (1.0 + err.baseline_scale)
+        T_left_right = make_T(exp_so3(np.radians(err.right_rotation_deg)), (baseline, 0.0, 0.0))
+        return camera, T_left_right
 
 
 class NavNoise(_Strict):
