@@ -125,7 +125,6 @@ class GLRenderer:
             "post.frag",
             f"#define NOISE_FIELD {NOISE_FIELD}\n" + "".join(f"#define {n}\n" for n, on in switches if on),
         )
-        self.blur_prog = self._program("post.vert", "blur.frag")
         self._upload_textures()
 
         verts = scene.seabed_vertices().astype("f4")
@@ -154,8 +153,11 @@ class GLRenderer:
         layout = ("3f 3f 3f", "a_position", "a_normal", "a_colour")
         self.object_vao = ctx.vertex_array(self.object_prog, [(painted_vbo, *layout)])
         self.silted_vaos = {on: None for on in (False, True)}
-        if textured.any():
-            textured_vbo = ctx.buffer(obj[textured].tobytes())
+        # a textured part lies on the seabed: its downward faces hide under its top from any camera
+        # above the seabed, and drawn first (they come first in each box) they doubled its cost
+        shown = textured & np.repeat(tri_normals[:, 2] > -0.5, 3)
+        if shown.any():
+            textured_vbo = ctx.buffer(obj[shown].tobytes())
             self.silted_vaos = {
                 on: ctx.vertex_array(self.surface_progs["silted", on], [(textured_vbo, *layout)])
                 for on in (False, True)
@@ -168,9 +170,8 @@ class GLRenderer:
         )
         size = (cam.width, cam.height)
         self.radiance_tex = ctx.texture(size, 4, dtype="f4")  # rgb radiance, a z-depth
-        self.blurred_tex = ctx.texture(size, 4, dtype="f4")
-        for t in (self.radiance_tex, self.blurred_tex):
-            t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.radiance_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)  # post.frag's blur filters it
+        self.radiance_tex.repeat_x = self.radiance_tex.repeat_y = False
         if self.samples:
             # seabed once per pixel; painted objects multisampled on their own; resolve.frag
             # keeps the object samples in front of the seabed's z
@@ -185,15 +186,12 @@ class GLRenderer:
             )
             self.resolve_prog["u_samples"] = 1
             self.resolve_prog["u_seabed"] = 2
-            self.resolve_prog["u_b_inf"] = w.veiling_light
             self.resolve_vao = ctx.vertex_array(self.resolve_prog, [])
             self.resolve_fbo = ctx.framebuffer([self.radiance_tex])
         else:
             self.scene_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
-        self.blur_fbo = ctx.framebuffer([self.blurred_tex])
         self.post_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
         self.post_vao = ctx.vertex_array(self.post_prog, [])
-        self.blur_vao = ctx.vertex_array(self.blur_prog, [])
         self.projection = projection_matrix(cam)
         self._set_constant_uniforms()
 
@@ -242,21 +240,17 @@ class GLRenderer:
             sp["u_beta_d"] = w.attenuation
             sp["u_beta_b"] = w.backscatter
             sp["u_b_inf"] = w.veiling_light
-        taps = w.blur_weights().astype("f4").tobytes()
         post_values = {
             "u_radiance": 1,
-            "u_b_inf": w.veiling_light,
             "u_intrinsics": (c.fx, c.fy, c.cx, c.cy),
             "u_vignetting": w.vignetting,
             "u_read_noise": w.read_noise,
             "u_shot_noise": w.shot_noise,
+            "u_blur_offset": 2.0 * float(w.blur_weights()[0]),
         }
-        for prog in (self.post_prog, self.blur_prog):
-            for name, value in post_values.items():
-                if name in prog:  # the compiler drops uniforms a switched-off stage never reads
-                    prog[name] = value
-            if "u_weights" in prog:
-                prog["u_weights"].write(taps)
+        for name, value in post_values.items():
+            if name in self.post_prog:  # the compiler drops uniforms a switched-off stage never reads
+                self.post_prog[name] = value
 
     def _visible_tiles(self, T_cam_sps: np.ndarray) -> np.ndarray:
         """Indices of seabed tiles whose bounding box may intersect the view frustum."""
@@ -315,7 +309,7 @@ class GLRenderer:
         tiles = self._visible_tiles(T_view_sps)
         if self.samples:
             self.seabed_fbo.use()
-            self.seabed_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self.seabed_fbo.clear(*self.water.veiling_light, 0.0, depth=1.0)
             self._render(self.silted_vaos[baked])  # first: early z spares the seabed beneath
             self._draw_tiles(self.seabed_vaos[baked], tiles)
             # multisampling only inside the box where painted parts project (none: none at all)
@@ -338,19 +332,13 @@ class GLRenderer:
                 self.resolve_fbo.scissor = None
         else:
             self.scene_fbo.use()
-            self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self.scene_fbo.clear(*self.water.veiling_light, 0.0, depth=1.0)
             self.object_vao.render(moderngl.TRIANGLES)  # objects first: early z spares the seabed
             self._render(self.silted_vaos[baked])
             self._draw_tiles(self.seabed_vaos[baked], tiles)
             ctx.disable(moderngl.DEPTH_TEST)
-        source = self.radiance_tex
-        if self.water.blur_sigma_px > 0:
-            self.blur_fbo.use()
-            self.radiance_tex.use(1)
-            self.blur_vao.render(moderngl.TRIANGLES, vertices=3)
-            source = self.blurred_tex
         self.post_fbo.use()
-        source.use(1)
+        self.radiance_tex.use(1)
         if "u_noise_offset" in self.post_prog:
             self.post_prog["u_noise_offset"] = noise_offset(self.seed, frame_index, camera_index)
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)

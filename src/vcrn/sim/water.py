@@ -26,7 +26,7 @@ import numpy as np
 from vcrn.errors import InputError
 from vcrn.sim.texture import lowbias32
 
-BLUR_RADIUS = 2  # the separable blur has 2R+1 taps per axis; sigma 0 means no blur
+BLUR_RADIUS = 1  # the separable blur has 2R+1 taps per axis (sigma <= 0.5 px: the next tap weighs < 4e-4)
 GAMMA = 1.0 / 2.2
 LAMP_CONE = 2  # lamp beam falloff cos^2 of the angle from its axis (fixed in scene.frag)
 NOISE_FIELD = 2048  # side of the sensor-noise field (a power of two, larger than an image)

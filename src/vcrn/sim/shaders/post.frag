@@ -1,8 +1,10 @@
-// Vertical blur half (when BLUR), vignetting, sensor noise, gamma: the GLSL twin of
-// water.post_process(). render_gl.py prepends #version and the BLUR / VIGNETTING / NOISE defines.
-uniform sampler2D u_radiance;
-uniform float u_weights[5];
-uniform vec3 u_b_inf;
+// Blur (when BLUR), vignetting, sensor noise, gamma: the GLSL twin of water.post_process().
+// render_gl.py prepends #version and the BLUR / VIGNETTING / NOISE defines. The blur is the
+// separable 3-tap Gaussian (w1, w0, w1) in four bilinear fetches at (+-t, +-t), t = 2 w1: each
+// axis then weighs its neighbours t/2 = w1 and the centre 1 - t = w0. Pixels that nothing covered
+// hold the veiling light (the targets are cleared to it), so the filter may read them.
+uniform sampler2D u_radiance;  // LINEAR, clamped at the border (the blur replicates the edge)
+uniform float u_blur_offset;   // t
 uniform vec4 u_intrinsics;  // fx, fy, cx, cy
 uniform float u_vignetting;
 uniform float u_read_noise;
@@ -11,21 +13,18 @@ uniform sampler2D u_noise_field;  // RGB16F standard normal, NOISE_FIELD square
 uniform ivec2 u_noise_offset;
 out vec4 f_colour;
 
-vec3 radiance_at(ivec2 p) {
-    vec4 t = texelFetch(u_radiance, p, 0);
-    return t.a > 0.0 ? t.rgb : u_b_inf;
-}
-
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
 #ifdef BLUR
-    int last = textureSize(u_radiance, 0).y - 1;
-    vec3 img = vec3(0.0);
-    for (int k = -2; k <= 2; ++k) {
-        img += u_weights[k + 2] * radiance_at(ivec2(p.x, clamp(p.y + k, 0, last)));
-    }
+    vec2 texel = 1.0 / vec2(textureSize(u_radiance, 0));
+    vec2 c = gl_FragCoord.xy * texel;
+    vec2 t = u_blur_offset * texel;
+    vec3 img = 0.25 * (textureLod(u_radiance, c + vec2(-t.x, -t.y), 0.0).rgb
+        + textureLod(u_radiance, c + vec2(t.x, -t.y), 0.0).rgb
+        + textureLod(u_radiance, c + vec2(-t.x, t.y), 0.0).rgb
+        + textureLod(u_radiance, c + vec2(t.x, t.y), 0.0).rgb);
 #else
-    vec3 img = radiance_at(p);
+    vec3 img = texelFetch(u_radiance, p, 0).rgb;
 #endif
 #ifdef VIGNETTING
     vec2 xn = (vec2(p) - u_intrinsics.zw) / u_intrinsics.xy;

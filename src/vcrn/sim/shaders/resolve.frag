@@ -1,16 +1,16 @@
 // Multisample resolve: the painted objects were drawn with SAMPLES samples per pixel (their z in
 // alpha, 0 where none), the seabed and textured parts once per pixel. A sample shows the object
 // where one covers it in front of the seabed's z at that pixel, else the seabed (or the veiling
-// light where nothing was drawn); alpha gets the nearest shown object sample's z, else the seabed's.
+// light the seabed target was cleared to, where nothing was drawn); alpha gets the nearest shown
+// object sample's z, else the seabed's.
 uniform sampler2DMS u_samples;
 uniform sampler2D u_seabed;
-uniform vec3 u_b_inf;
 out vec4 f_radiance;
 
 void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
     vec4 ground = texelFetch(u_seabed, p, 0);
-    vec3 behind = ground.a > 0.0 ? ground.rgb : u_b_inf;
+    vec3 behind = ground.rgb;
     float ground_z = ground.a > 0.0 ? ground.a : 1e30;
     vec3 acc = vec3(0.0);
     float z = 1e30;
