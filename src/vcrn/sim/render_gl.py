@@ -148,7 +148,10 @@ class GLRenderer:
         # painted parts (sharp corners: multisampled) apart from the textured ones (mattresses:
         # flat on the seabed and as costly to shade, so drawn with it, once per pixel)
         textured = np.repeat(colours[:, 0] < 0, 3)
-        self.painted_triangles = tris[colours[:, 0] >= 0]  # (T, 3, 3) SPS: where multisampling is needed
+        owner = np.repeat(np.arange(len(scene.objects)), [len(m.triangles()[0]) for m in scene.objects])
+        painted = colours[:, 0] >= 0
+        # per object, its painted triangles (T, 3, 3) in SPS: where multisampling is needed
+        self.painted_groups = [tris[painted & (owner == k)] for k in range(len(scene.objects))]
         painted_vbo = ctx.buffer(obj[~textured].tobytes())
         layout = ("3f 3f 3f", "a_position", "a_normal", "a_colour")
         self.object_vao = ctx.vertex_array(self.object_prog, [(painted_vbo, *layout)])
@@ -312,23 +315,26 @@ class GLRenderer:
             self.seabed_fbo.clear(*self.water.veiling_light, 0.0, depth=1.0)
             self._render(self.silted_vaos[baked])  # first: early z spares the seabed beneath
             self._draw_tiles(self.seabed_vaos[baked], tiles)
-            # multisampling only inside the box where painted parts project (none: none at all)
-            box = self._painted_box(T_view_sps)
-            if box is not None:
-                self.scene_fbo.scissor = box
+            # multisampling only inside the boxes where objects' painted parts project (an object
+            # draws only into its own box, so every sample drawn lies in a cleared box)
+            boxes = self._painted_boxes(T_view_sps)
+            if boxes:
                 self.scene_fbo.use()
-                self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=box)
-                self.object_vao.render(moderngl.TRIANGLES)
+                for box in boxes:
+                    self.scene_fbo.scissor = box
+                    self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=box)
                 self.scene_fbo.scissor = None
+                self.object_vao.render(moderngl.TRIANGLES)
             ctx.disable(moderngl.DEPTH_TEST)
             self.resolve_fbo.use()  # no scissor: the blit below copies the whole image
             ctx.copy_framebuffer(self.resolve_fbo, self.seabed_fbo)
-            if box is not None:
-                self.resolve_fbo.scissor = box
+            if boxes:
                 self.resolve_fbo.use()
                 self.samples_tex.use(1)
                 self.seabed_tex.use(2)
-                self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+                for box in boxes:  # where boxes overlap, the resolve writes the same twice
+                    self.resolve_fbo.scissor = box
+                    self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
                 self.resolve_fbo.scissor = None
         else:
             self.scene_fbo.use()
@@ -343,13 +349,16 @@ class GLRenderer:
             self.post_prog["u_noise_offset"] = noise_offset(self.seed, frame_index, camera_index)
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)
 
-    def _painted_box(self, T_view_sps: np.ndarray) -> tuple[int, int, int, int] | None:
-        """Window box (x, y, width, height) that holds every painted triangle in view, with a
-        2 px margin; the whole image when one reaches behind the camera; None when none is in view."""
+    def _painted_boxes(self, T_view_sps: np.ndarray) -> list[tuple[int, int, int, int]]:
+        """Window boxes (x, y, width, height), one per object in view, each holding its painted
+        triangles with a 2 px margin (the whole image for one that reaches behind the camera)."""
+        boxes = [self._box(g @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]) for g in self.painted_groups]
+        return [b for b in boxes if b is not None]
+
+    def _box(self, p: np.ndarray) -> tuple[int, int, int, int] | None:
+        """The window box of triangles ``p`` (T, 3, 3) in the view frame; None when none is in view."""
         c = self.camera
-        p = self.painted_triangles @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]  # (T, 3, 3) view frame
-        in_front = (p[..., 2] > NEAR).any(axis=1)
-        p = p[in_front]
+        p = p[(p[..., 2] > NEAR).any(axis=1)]
         z = p[..., 2]
         if len(p) == 0:
             return None
