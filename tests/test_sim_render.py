@@ -316,18 +316,25 @@ def test_seafloor_texture_matches_only_nearby_views(scene):
     assert min(near) >= 200
 
 
-def test_multisampled_box_holds_every_painted_triangle_in_view(scene, gl_none):
-    """Multisampling runs only inside this box: every painted vertex in view must lie in it."""
-    over = looking_down(scene, *scene.sps_model.get("manifold").T[:2, 3], 20.0, 3.4)
-    T_view_sps = inv_T(over)
-    x, y, w, h = gl_none._painted_box(T_view_sps)
-    p = gl_none.painted_triangles.reshape(-1, 3) @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]
-    uv = CAMERA.project(p[p[:, 2] > 0.05]) + 0.5  # window coordinates
-    seen = (uv[:, 0] >= 0) & (uv[:, 0] <= CAMERA.width) & (uv[:, 1] >= 0) & (uv[:, 1] <= CAMERA.height)
-    assert seen.sum() > 20
-    assert np.all((uv[seen] >= [x, y]) & (uv[seen] <= [x + w, y + h]))
-    assert 0 < w * h < CAMERA.width * CAMERA.height
-    assert gl_none._painted_box(inv_T(looking_down(scene, -40.0, 20.0, 0.0, 4.0))) is None
+def test_multisampled_boxes_hold_every_painted_triangle_in_view(scene, gl_none):
+    """Multisampling runs only inside the objects' boxes: every painted vertex in view must lie in
+    its own object's box, and the boxes cover less of the image than their union would."""
+    between = (scene.sps_model.get("manifold").T[:2, 3] + scene.sps_model.get("wellhead").T[:2, 3]) / 2
+    T_view_sps = inv_T(looking_down(scene, *between, 20.0, 4.0))  # both at the image's sides
+    boxes = gl_none._painted_boxes(T_view_sps)
+    in_view = 0
+    for group in gl_none.painted_groups:
+        p = group.reshape(-1, 3) @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]
+        uv = CAMERA.project(p[p[:, 2] > 0.05]) + 0.5  # window coordinates
+        seen = (uv[:, 0] >= 0) & (uv[:, 0] <= CAMERA.width) & (uv[:, 1] >= 0) & (uv[:, 1] <= CAMERA.height)
+        if not seen.any():
+            continue
+        in_view += 1
+        inside = [np.all((uv[seen] >= [x, y]) & (uv[seen] <= [x + w, y + h])) for x, y, w, h in boxes]
+        assert any(inside)
+    assert in_view >= 2 and len(boxes) == in_view
+    assert 0 < sum(w * h for _, _, w, h in boxes) < 0.5 * CAMERA.width * CAMERA.height
+    assert gl_none._painted_boxes(inv_T(looking_down(scene, -40.0, 20.0, 0.0, 4.0))) == []
 
 
 def test_a_rotated_right_camera_shifts_its_image_by_f_tan_angle(scene, gl_none):
