@@ -46,7 +46,6 @@ from vcrn.geometry import exp_so3, inv_T, make_T, skew, transform_points
 from vcrn.trajectory import Trajectory
 
 FAR_SIGMA_FACTOR = 30.0  # disparity sigma multiplier for points too far for a trusted depth
-SUBPIXEL_LEVELS = 2  # KLT pyramid levels of the subpixel refinement of matched landmarks
 
 
 @dataclass(frozen=True)
@@ -74,7 +73,7 @@ class OdometryConfig:
     max_relative_depth_sigma: float = 0.01
     landmark_max_age: int = 3
     temporal_window_px: int = 11
-    bearing_levels: int = 2  # KLT pyramid levels when following keypoints without stereo depth
+    klt_levels: int = 2  # KLT pyramid levels: landmarks' subpixel refinement, keypoints without depth
     max_bearings: int = 600  # about this many, one per grid cell over the image
     bearing_round_trip_px: float = 0.5  # how far a track followed back may land from its start
     bearing_sigma_px: float = 0.15  # their epipolar residual's sigma at pyramid level 0
@@ -274,8 +273,7 @@ class StereoOdometry:
         if found is None:
             return fallback, "failed", matches, lm[:0], ft[:0], "PnP RANSAC found no pose"
         T_cam_w, _ = found
-        uv = self._track_subpixel(left, lm, feats, ft)
-        bearings = self._follow_bearings(left, T_cam_w)
+        uv, bearings = self._follow_forward(left, lm, feats, ft, T_cam_w)
         T_cam_w, inl, p_post, cov_post = self._refine(T_cam_w, lm, feats, ft, uv, bearings)
         if inl.sum() < c.min_inliers:
             return fallback, "failed", matches, lm[:0], ft[:0], f"only {int(inl.sum())} inliers"
@@ -297,71 +295,99 @@ class StereoOdometry:
         return front[q[good]], t[good]
 
     def _ransac(self, p_w: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """PnP RANSAC: ``T_cam_w`` and the indices of its inliers, or None."""
+        """PnP RANSAC: ``T_cam_w`` and the indices of its inliers, or None. Hypotheses come from
+        AP3P (a third of SQPNP's cost); where it finds none (few matches, many outliers), SQPNP."""
         c = self.config
-        cv2.setRNGSeed(c.seed)
-        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-            p_w.astype(np.float64),
-            uv.astype(np.float64),
-            self.camera.K,
-            None,
-            iterationsCount=c.ransac_iterations,
-            reprojectionError=c.ransac_reprojection_px,
-            confidence=0.999,
-            flags=cv2.SOLVEPNP_SQPNP,
-        )
-        if not ok or inliers is None or len(inliers) < c.min_inliers:
-            return None
-        return make_T(cv2.Rodrigues(rvec)[0], tvec.reshape(3)), inliers.reshape(-1)
+        for solver in (cv2.SOLVEPNP_AP3P, cv2.SOLVEPNP_SQPNP):
+            cv2.setRNGSeed(c.seed)
+            ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+                p_w.astype(np.float64),
+                uv.astype(np.float64),
+                self.camera.K,
+                None,
+                iterationsCount=c.ransac_iterations,
+                reprojectionError=c.ransac_reprojection_px,
+                confidence=0.999,
+                flags=solver,
+            )
+            if ok and inliers is not None and len(inliers) >= c.min_inliers:
+                return make_T(cv2.Rodrigues(rvec)[0], tvec.reshape(3)), inliers.reshape(-1)
+        return None
 
-    def _track_subpixel(
-        self, left: np.ndarray, lm: np.ndarray, feats: StereoFeatures, ft: np.ndarray
-    ) -> np.ndarray:
-        """Image positions of the matched landmarks, refined by KLT from their last observation.
+    def _follow_forward(
+        self, left: np.ndarray, lm: np.ndarray, feats: StereoFeatures, ft: np.ndarray, T_cam_w: np.ndarray
+    ) -> tuple[np.ndarray, Bearings | None]:
+        """The matched landmarks' refined positions (``_subpixel_tracks``) and the bearings
+        (``_bearing_tracks``), both followed forward by one KLT call: it builds the two images'
+        pyramids once."""
+        uv = feats.keypoints[ft].copy()
+        if self.prev_left is None:
+            return uv, None
+        recent, from_sub, guess_sub = self._subpixel_tracks(lm, uv)
+        rows, from_b, guess_b = self._bearing_tracks(T_cam_w)
+        to, found = self._klt(
+            self.prev_left,
+            left,
+            np.concatenate([from_sub, from_b]),
+            np.concatenate([guess_sub, guess_b]),
+            self.config.klt_levels,
+        )
+        n = len(recent)
+        limit = 1.0 + self.frontend.level_scale[feats.octaves[ft[recent]]]
+        ok = found[:n] & (np.linalg.norm(to[:n] - uv[recent], axis=1) <= limit)
+        uv[recent[ok]] = to[:n][ok]
+        if rows is None:
+            return uv, None
+        return uv, self._checked_bearings(left, rows, from_b, guess_b, to[n:], found[n:])
+
+    def _subpixel_tracks(self, lm: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Which matched landmarks (rows of ``uv``) KLT refines, from their last observation to
+        their ORB corner ``uv``.
 
         ORB corners found at a coarser pyramid level as the scene grows sit slightly outward of
         where they were: under forward motion that reads as too much expansion, i.e. too long a
         translation. Aligning the previous patch removes that bias; a refined position far from
         the ORB corner keeps the corner.
         """
-        uv = feats.keypoints[ft].copy()
         recent = np.flatnonzero(self.map.last_seen[lm] == self.count - 1)
-        if self.prev_left is None or len(recent) == 0:
-            return uv
-        refined, found = self._klt(
-            self.prev_left, left, self.map.last_uv[lm[recent]], uv[recent], SUBPIXEL_LEVELS
-        )
-        limit = 1.0 + self.frontend.level_scale[feats.octaves[ft[recent]]]
-        ok = found & (np.linalg.norm(refined - uv[recent], axis=1) <= limit)
-        uv[recent[ok]] = refined[ok]
-        return uv
+        return recent, self.map.last_uv[lm[recent]].astype(np.float32), uv[recent].astype(np.float32)
 
-    def _follow_bearings(self, left: np.ndarray, T_cam_w: np.ndarray) -> Bearings | None:
+    def _bearing_tracks(self, T_cam_w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
         """The previous image's keypoints without stereo depth (at most one per grid cell, so
-        that they cover the view at a bounded cost), followed by KLT into this one from where
-        the PnP pose puts them at that image's median depth, and kept if KLT followed back lands
-        where they started."""
+        that they cover the view at a bounded cost): their rows, positions, and where the PnP
+        pose puts them at that image's median depth (KLT's start)."""
         prev, c, cam = self.prev_feats, self.config, self.camera
-        if prev is None or self.prev_left is None or not prev.has_depth.any():
-            return None
+        none = np.empty((0, 2), np.float32)
+        if prev is None or not prev.has_depth.any():
+            return None, none, none
         rows = _one_per_cell(
             prev.keypoints, ~prev.has_depth, np.sqrt(cam.width * cam.height / c.max_bearings)
         )
         depth = float(np.median(prev.points_cam[prev.has_depth, 2]))
         p_prev = cam.triangulate(prev.keypoints[rows], np.full(len(rows), cam.bf / depth))
         p_cur = transform_points(T_cam_w @ self.T_w_cam, p_prev)
-        rows, p_cur = rows[p_cur[:, 2] > 0.05], p_cur[p_cur[:, 2] > 0.05]
-        uv_prev = prev.keypoints[rows].astype(np.float32)
-        levels = c.bearing_levels
-        guess = cam.project(p_cur)
-        uv_cur, found = self._klt(self.prev_left, left, uv_prev, guess, levels)
+        in_front = p_cur[:, 2] > 0.05
+        rows = rows[in_front]
+        return rows, prev.keypoints[rows].astype(np.float32), cam.project(p_cur[in_front]).astype(np.float32)
+
+    def _checked_bearings(
+        self,
+        left: np.ndarray,
+        rows: np.ndarray,
+        uv_prev: np.ndarray,
+        guess: np.ndarray,
+        uv_cur: np.ndarray,
+        found: np.ndarray,
+    ) -> Bearings:
+        """The bearing tracks that KLT, followed back, brings to where they started."""
+        c, cam = self.config, self.camera
         # on an edge or a silhouette (where stereo failed for a reason) KLT slides, and a sliding
         # track biases the motion: followed back, from a guess as far off as the forward one
         # (not from the answer), it does not land where it started
-        back, found_back = self._klt(left, self.prev_left, uv_cur, uv_cur - (guess - uv_prev), levels)
+        back, found_back = self._klt(left, self.prev_left, uv_cur, uv_cur - (guess - uv_prev), c.klt_levels)
         ok = found & found_back & (np.linalg.norm(back - uv_prev, axis=1) <= c.bearing_round_trip_px)
         ok &= cam.in_image(uv_cur)
-        sigma = c.bearing_sigma_px * self.frontend.level_scale[prev.octaves[rows[ok]]]
+        sigma = c.bearing_sigma_px * self.frontend.level_scale[self.prev_feats.octaves[rows[ok]]]
         return Bearings(uv_prev[ok].astype(float), uv_cur[ok].astype(float), sigma, self.T_w_cam)
 
     def _klt(
