@@ -4,11 +4,19 @@ import sys
 import numpy as np
 
 from vcrn import metrics
+from vcrn.camera import StereoCamera
 from vcrn.datasets import open_dataset
 from vcrn.datasets.base import StereoFrame
 from vcrn.datasets.formats import read_tum
 from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
-from vcrn.odometry import Bearings, OdometryConfig, run_odometry, sampson_distances, trajectory_of
+from vcrn.odometry import (
+    Bearings,
+    OdometryConfig,
+    StereoOdometry,
+    run_odometry,
+    sampson_distances,
+    trajectory_of,
+)
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
 
 from conftest import shared_path
@@ -181,3 +189,23 @@ def test_cli_synthetic_then_odometry(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "positions 6" in result.stdout and "failures 0" in result.stdout
     assert len(read_tum(out)) == 6
+
+
+def test_pnp_ransac_gives_a_pose_whose_landmarks_are_off_by_more_than_its_threshold_a_second_try():
+    """Landmarks triangulated poorly (a repeating pattern, little depth) reproject 2.5-3.5 px off
+    the truth: the 2 px RANSAC finds no consensus, its retry at twice that finds the pose."""
+    camera = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
+    rng = np.random.default_rng(3)
+    n = 60
+    p_cam = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3.5, 4.5, n)])
+    T_cam_w = make_T(exp_so3([0.01, -0.02, 0.3]), [0.2, -0.1, 0.05])
+    p_w = transform_points(inv_T(T_cam_w), p_cam)
+    angle = rng.uniform(0, 2 * np.pi, n)
+    off = rng.uniform(2.5, 3.5, n)[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
+    uv = camera.project(p_cam) + off
+    vo = StereoOdometry(camera)
+    T, inliers = vo._ransac(p_w, uv)
+    assert len(inliers) >= vo.config.min_inliers
+    assert np.linalg.norm(T[:3, 3] - T_cam_w[:3, 3]) < 0.05
+    strict = StereoOdometry(camera, OdometryConfig(ransac_reprojection_px=1.0))
+    assert strict._ransac(p_w, uv) is None  # 1 and 2 px: no consensus at all

@@ -296,9 +296,17 @@ class StereoOdometry:
 
     def _ransac(self, p_w: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """PnP RANSAC: ``T_cam_w`` and the indices of its inliers, or None. Hypotheses come from
-        AP3P (a third of SQPNP's cost); where it finds none (few matches, many outliers), SQPNP."""
+        AP3P (a third of SQPNP's cost); where it finds none (few matches, many outliers), SQPNP;
+        where that finds none either, SQPNP at twice the threshold: landmarks whose depth is
+        poorly known (a mattress's repeating blocks, a flat roof filling the view) reproject a few
+        pixels off, and the refinement's robust weights and inlier gate still judge the pose."""
         c = self.config
-        for solver in (cv2.SOLVEPNP_AP3P, cv2.SOLVEPNP_SQPNP):
+        attempts = (
+            (cv2.SOLVEPNP_AP3P, c.ransac_reprojection_px),
+            (cv2.SOLVEPNP_SQPNP, c.ransac_reprojection_px),
+            (cv2.SOLVEPNP_SQPNP, 2 * c.ransac_reprojection_px),
+        )
+        for solver, threshold in attempts:
             cv2.setRNGSeed(c.seed)
             ok, rvec, tvec, inliers = cv2.solvePnPRansac(
                 p_w.astype(np.float64),
@@ -306,7 +314,7 @@ class StereoOdometry:
                 self.camera.K,
                 None,
                 iterationsCount=c.ransac_iterations,
-                reprojectionError=c.ransac_reprojection_px,
+                reprojectionError=threshold,
                 confidence=0.999,
                 flags=solver,
             )
