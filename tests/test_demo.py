@@ -3,7 +3,7 @@ the technique guarantees on the working runs.
 
 Issue 5's headline target (network RMS <= 0.35 x plain VO after the first reference) is not met
 on every run: plain VO drifts only a few cm over these runs (quick demo: 2-5 cm RMS; the full
-demo: 1.6 cm far, 6.5 cm near, where the near run meets it), and a reference cannot bring the
+demo: 1.2 cm far, 5.6 cm near, where the near run meets it), and a reference cannot bring the
 error below its point's own error plus the drift since. The test asserts what holds whatever the VO's drift:
 every run references the survey's PR1s at least twice, each accepted PR1 reference leaves the
 error within its point's true error + 3 cm (issue 5), and the network's RMS after its first
