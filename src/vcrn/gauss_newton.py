@@ -160,3 +160,32 @@ def inverse_3x3(A):
             for j in range(3):
                 out[k, i, j] = X[i, j]
     return out
+
+
+@njit(cache=True)
+def sampson_rows(x0, x1, F, dF):
+    """Signed Sampson distances of the homogeneous pixel pairs ``x0``, ``x1`` (m, 3) under the
+    fundamental matrix ``F``, and their derivatives (m, 6) given the derivatives ``dF`` (6, 3, 3)
+    of ``F`` along the six pose parameters."""
+    m = len(x0)
+    s = np.empty(m)
+    J = np.empty((m, 6))
+    Fx0 = np.empty(3)
+    Ftx1 = np.empty(3)
+    for n in range(m):
+        for i in range(3):
+            Fx0[i] = F[i, 0] * x0[n, 0] + F[i, 1] * x0[n, 1] + F[i, 2] * x0[n, 2]
+            Ftx1[i] = F[0, i] * x1[n, 0] + F[1, i] * x1[n, 1] + F[2, i] * x1[n, 2]
+        norm = max(np.sqrt(Fx0[0] ** 2 + Fx0[1] ** 2 + Ftx1[0] ** 2 + Ftx1[1] ** 2), 1e-12)
+        s[n] = (x1[n, 0] * Fx0[0] + x1[n, 1] * Fx0[1] + x1[n, 2] * Fx0[2]) / norm
+        for k in range(6):
+            d_num = 0.0
+            d_norm = 0.0
+            for i in range(3):
+                dfx0 = dF[k, i, 0] * x0[n, 0] + dF[k, i, 1] * x0[n, 1] + dF[k, i, 2] * x0[n, 2]
+                d_num += x1[n, i] * dfx0
+                if i < 2:
+                    dftx1 = dF[k, 0, i] * x1[n, 0] + dF[k, 1, i] * x1[n, 1] + dF[k, 2, i] * x1[n, 2]
+                    d_norm += dfx0 * Fx0[i] + dftx1 * Ftx1[i]
+            J[n, k] = (d_num - s[n] * d_norm / norm) / norm
+    return s, J

@@ -40,11 +40,13 @@ from vcrn.gauss_newton import (
     landmark_steps,
     normal_equations,
     reduced_system,
+    sampson_rows,
     stereo_residuals,
 )
 from vcrn.geometry import exp_so3, inv_T, make_T, skew, transform_points
 from vcrn.trajectory import Trajectory
 
+CONVERGED_STEP = 1e-6  # pose step (m, rad) below which the refinement has converged
 FAR_SIGMA_FACTOR = 30.0  # disparity sigma multiplier for points too far for a trusted depth
 
 
@@ -118,22 +120,13 @@ class Bearings:
         T = T_cam_w @ self.T_w_prev
         R, t = T[:3, :3], T[:3, 3]
         K_inv = np.linalg.inv(K)
-        x0, x1 = self.x_prev, self.x_cur
         F = K_inv.T @ skew(t) @ R @ K_inv
-        Fx0, Ftx1 = x0 @ F.T, x1 @ F
-        norm = np.maximum(np.sqrt(Fx0[:, 0] ** 2 + Fx0[:, 1] ** 2 + Ftx1[:, 0] ** 2 + Ftx1[:, 1] ** 2), 1e-12)
-        s = np.einsum("ni,ni->n", x1, Fx0) / norm
         # E = [t]x R with t <- t + phi x t + rho and R <- (I + [phi]x) R, to first order: the six
-        # derivatives of E, then of the numerator and the normaliser of every distance
+        # derivatives of E, then (in the kernel) of the numerator and normaliser of every distance
         axes = [skew(e) for e in np.eye(3)]
         dE = np.stack([a @ R for a in axes] + [skew(a @ t) @ R + skew(t) @ a @ R for a in axes])
         dF = K_inv.T @ dE @ K_inv
-        dFx0 = x0 @ dF.transpose(0, 2, 1)  # (6, M, 3)
-        dFtx1 = x1 @ dF
-        d_norm = (
-            (dFx0[:, :, :2] * Fx0[:, :2]).sum(axis=2) + (dFtx1[:, :, :2] * Ftx1[:, :2]).sum(axis=2)
-        ) / norm
-        J = (((dFx0 * x1).sum(axis=2) - s * d_norm) / norm).T
+        s, J = sampson_rows(self.x_prev, self.x_cur, F, np.ascontiguousarray(dF))
         return s, J
 
 
@@ -455,11 +448,12 @@ class StereoOdometry:
         dof = np.where(stereo, 3, 2)
         T, p_w = T_cam_w, mu.copy()
         H_pp = info_prior
+        converged = False
         for it in range(c.refine_iterations + 1):
             p, r, err2 = stereo_residuals(p_w, T, meas, scale, cam.fx, cam.fy, cam.cx, cam.cy, cam.baseline)
             front = p[:, 2] > 0.05
             inl = (err2 < chi2_limit) & front
-            if it == c.refine_iterations:
+            if it == c.refine_iterations or converged:
                 break
             w = self._robust_weights(np.sqrt(err2 / dof), it) * front
             H_cc, b_c, H_cp, H_pp, b_p = normal_equations(
@@ -480,8 +474,8 @@ class StereoOdometry:
             dp = landmark_steps(H_cp, H_pp_inv, b_p, xi)
             T = make_T(exp_so3(xi[3:]), xi[:3]) @ T
             p_w = p_w + dp
-            if np.linalg.norm(xi) < 1e-10:
-                break
+            # once the weights are Tukey's, a step of a micrometre / microradian ends it
+            converged = it >= c.huber_iterations and np.linalg.norm(xi) < CONVERGED_STEP
         return T, inl, p_w, inverse_3x3(H_pp)
 
     def _robust_weights(self, e: np.ndarray, iteration: int) -> np.ndarray:
