@@ -1,14 +1,16 @@
 """Time per 1200x900 stereo pair: rendering + water model + read-back of two colour images and
 the left depth, along a straight pass over the cluster at 4 m altitude.
 
-    .venv/bin/python benchmarks/bench_render.py [--frames 20] [--step 0.5] [--raycast]
+    .venv/bin/python benchmarks/bench_render.py [--frames 20] [--step 0.5] [--repeat 1] [--raycast]
 
 ``--step`` is the distance between consecutive pairs: 0.5 m is the paper's spacing (a position
 every 10 frames at 0.5 m/s), 0.05 m a 10 fps video. The GL backend bakes the seabed albedo of
 newly seen ground, so the cost per pair grows with the step.
 
 Prints wall and process-CPU milliseconds per pair for each configuration (the GL backend runs on
-llvmpipe threads, so CPU time above wall time means it used more than one core).
+llvmpipe threads, so CPU time above wall time means it used more than one core). ``--repeat N``
+times each configuration N times, each with a fresh renderer (an empty atlas), and adds the
+median over the runs: a shared machine's speed changes from one run to the next.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--step", type=float, default=0.5, help="metres between pairs")
+    parser.add_argument("--repeat", type=int, default=1, help="runs per configuration")
     parser.add_argument("--raycast", action="store_true", help="also time the ray-cast fallback (slow)")
     args = parser.parse_args()
     t0 = time.perf_counter()
@@ -68,16 +71,21 @@ def main() -> None:
     if args.raycast:
         configs.append(("raycast", "coastal", False))
     for backend, water, antialias in configs:
-        t0 = time.perf_counter()
-        renderer = make_renderer(scene, camera, water=water, backend=backend, antialias=antialias)
-        setup = 1000 * (time.perf_counter() - t0)
-        frames = path if backend == "gl" else path[:3]
-        wall, cpu = time_pairs(renderer, frames)
-        renderer.close()
-        print(
-            f"{backend:8s} water={water:8s} antialias={antialias!s:5s} setup {setup:6.0f} ms   "
-            f"per stereo pair: {wall:6.1f} ms wall (median), {cpu:6.1f} ms CPU (mean)"
-        )
+        walls = []
+        for _ in range(max(args.repeat, 1)):
+            t0 = time.perf_counter()
+            renderer = make_renderer(scene, camera, water=water, backend=backend, antialias=antialias)
+            setup = 1000 * (time.perf_counter() - t0)
+            frames = path if backend == "gl" else path[:3]
+            wall, cpu = time_pairs(renderer, frames)
+            renderer.close()
+            walls.append(wall)
+            print(
+                f"{backend:8s} water={water:8s} antialias={antialias!s:5s} setup {setup:6.0f} ms   "
+                f"per stereo pair: {wall:6.1f} ms wall (median), {cpu:6.1f} ms CPU (mean)"
+            )
+        if len(walls) > 1:
+            print(f"{'':8s} median over {len(walls)} runs: {np.median(walls):6.1f} ms wall per pair")
 
 
 if __name__ == "__main__":
