@@ -289,7 +289,7 @@ class StereoOdometry:
 
     def _ransac(self, p_w: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """PnP RANSAC: ``T_cam_w`` and the indices of its inliers, or None. Hypotheses come from
-        AP3P (a third of SQPNP's cost); where it finds none (few matches, many outliers), SQPNP;
+        AP3P (under half of SQPNP's cost); where it finds none (few matches, many outliers), SQPNP;
         where that finds none either, SQPNP at twice the threshold: landmarks whose depth is
         poorly known (a mattress's repeating blocks, a flat roof filling the view) reproject a few
         pixels off, and the refinement's robust weights and inlier gate still judge the pose."""
