@@ -10,7 +10,7 @@ from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
 from vcrn.sim.albedo_atlas import SLOTS_PER_SIDE, TILE, AlbedoAtlas, ground_box
-from vcrn.sim.render import make_renderer, right_from_left
+from vcrn.sim.render import make_renderer, right_camera_in_left
 from vcrn.sim.scene import build_scene
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # camera looking straight down, image x along SPS +x
@@ -246,7 +246,7 @@ def test_object_corners_are_found_in_the_pixels(scene, gl_none):
             )
             top = o.T[2, 3] + o.bbox_max[2]  # the camera flies `alt` above the object's top
             T = make_T(Rz(yaw) @ DOWN, (c[0] + dx, c[1] + dy, top + alt))
-            T_right = T @ right_from_left(CAMERA)
+            T_right = T @ right_camera_in_left(CAMERA)
             out = gl_none.render(T)
             depth_right = gl_none.render(T_right).depth
             p_sps = transform_points(o.T, o.points)

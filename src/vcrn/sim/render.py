@@ -39,8 +39,9 @@ class Renderer(Protocol):
     def close(self) -> None: ...
 
 
-def right_from_left(camera: StereoCamera, T_left_right: np.ndarray | None = None) -> np.ndarray:
-    """``T_left_right``: as given, or the ideal rectified rig's ``(baseline, 0, 0)`` offset."""
+def right_camera_in_left(camera: StereoCamera, T_left_right: np.ndarray | None = None) -> np.ndarray:
+    """The right camera's pose in the left camera frame, ``T_left_right``: as given, or the ideal
+    rectified rig's ``(baseline, 0, 0)`` offset."""
     if T_left_right is None:
         return make_T(t=(camera.baseline, 0.0, 0.0))
     return np.asarray(T_left_right, dtype=float)

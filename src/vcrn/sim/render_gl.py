@@ -18,7 +18,7 @@ import numpy as np
 from vcrn.camera import StereoCamera
 from vcrn.geometry import inv_T
 from vcrn.sim.albedo_atlas import AlbedoAtlas, ground_box
-from vcrn.sim.render import StereoRender, check_pose, right_from_left
+from vcrn.sim.render import StereoRender, check_pose, right_camera_in_left
 from vcrn.sim.scene import Scene
 from vcrn.sim.texture import texture_stack
 from vcrn.sim.water import NOISE_FIELD, WaterModel, lamp_positions, noise_field, noise_offset
@@ -68,7 +68,7 @@ class GLRenderer:
         self.samples = samples
         self.scene = scene
         self.camera = camera
-        self.T_left_right = right_from_left(camera, T_left_right)
+        self.T_left_right = right_camera_in_left(camera, T_left_right)
         self.water = water
         self.seed = seed
         self.ctx = moderngl.create_standalone_context(backend="egl")

@@ -14,7 +14,7 @@ import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from vcrn.camera import StereoCamera
-from vcrn.sim.render import StereoRender, check_pose, right_from_left
+from vcrn.sim.render import StereoRender, check_pose, right_camera_in_left
 from vcrn.sim.scene import Scene
 from vcrn.sim.water import WaterModel, post_process, vertex_light
 
@@ -32,7 +32,7 @@ class RaycastRenderer:
     ) -> None:
         self.scene = scene
         self.camera = camera
-        self.T_left_right = right_from_left(camera, T_left_right)
+        self.T_left_right = right_camera_in_left(camera, T_left_right)
         self.water = water
         self.seed = seed
         seabed_v = scene.seabed_vertices()
