@@ -243,13 +243,16 @@ class GLRenderer:
             sp["u_beta_d"] = w.attenuation
             sp["u_beta_b"] = w.backscatter
             sp["u_b_inf"] = w.veiling_light
+        taps = w.blur_weights()
+        if len(taps) != 3:  # post.frag's four bilinear fetches are exactly the 3-tap kernel
+            raise ValueError(f"post.frag blurs with 3 taps per axis, water.BLUR_RADIUS gives {len(taps)}")
         post_values = {
             "u_radiance": 1,
             "u_intrinsics": (c.fx, c.fy, c.cx, c.cy),
             "u_vignetting": w.vignetting,
             "u_read_noise": w.read_noise,
             "u_shot_noise": w.shot_noise,
-            "u_blur_offset": 2.0 * float(w.blur_weights()[0]),
+            "u_blur_offset": 2.0 * float(taps[0]),
         }
         for name, value in post_values.items():
             if name in self.post_prog:  # the compiler drops uniforms a switched-off stage never reads
