@@ -294,6 +294,7 @@ class StereoOdometry:
         poorly known (a mattress's repeating blocks, a flat roof filling the view) reproject a few
         pixels off, and the refinement's robust weights and inlier gate still judge the pose."""
         c = self.config
+        p_w, uv = p_w.astype(np.float64), uv.astype(np.float64)
         attempts = (
             (cv2.SOLVEPNP_AP3P, c.ransac_reprojection_px),
             (cv2.SOLVEPNP_SQPNP, c.ransac_reprojection_px),
@@ -302,8 +303,8 @@ class StereoOdometry:
         for solver, threshold in attempts:
             cv2.setRNGSeed(c.seed)
             ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-                p_w.astype(np.float64),
-                uv.astype(np.float64),
+                p_w,
+                uv,
                 self.camera.K,
                 None,
                 iterationsCount=c.ransac_iterations,

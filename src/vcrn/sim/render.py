@@ -76,6 +76,7 @@ def make_renderer(
     ray caster does not antialias, so the two agree pixel for pixel only with ``antialias=False``.
     """
     model = water_model(water)
+    T_left_right = right_camera_in_left(camera, T_left_right)
     if backend not in BACKENDS:
         raise InputError(f"unknown render backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     if backend in ("auto", "gl"):
@@ -83,7 +84,7 @@ def make_renderer(
             from vcrn.sim.render_gl import GLRenderer
 
             samples = 4 if antialias else 0
-            return GLRenderer(scene, camera, model, seed, samples=samples, T_left_right=T_left_right)
+            return GLRenderer(scene, camera, model, T_left_right, seed, samples=samples)
         except Exception as exc:  # no GL context, driver or moderngl: fall back if allowed
             if backend == "gl":
                 raise
@@ -94,4 +95,4 @@ def make_renderer(
             )
     from vcrn.sim.render_raycast import RaycastRenderer
 
-    return RaycastRenderer(scene, camera, model, seed, T_left_right=T_left_right)
+    return RaycastRenderer(scene, camera, model, T_left_right, seed)

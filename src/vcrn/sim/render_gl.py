@@ -18,7 +18,7 @@ import numpy as np
 from vcrn.camera import StereoCamera
 from vcrn.geometry import inv_T
 from vcrn.sim.albedo_atlas import AlbedoAtlas, ground_box
-from vcrn.sim.render import StereoRender, check_pose, right_camera_in_left
+from vcrn.sim.render import StereoRender, check_pose
 from vcrn.sim.scene import Scene
 from vcrn.sim.texture import texture_stack
 from vcrn.sim.water import NOISE_FIELD, WaterModel, lamp_positions, noise_field, noise_offset
@@ -59,16 +59,16 @@ class GLRenderer:
         scene: Scene,
         camera: StereoCamera,
         water: WaterModel,
+        T_left_right: np.ndarray,
         seed: int = 0,
         samples: int = 4,
-        T_left_right: np.ndarray | None = None,
     ) -> None:
         if samples not in (0, 4):
             raise ValueError(f"multisampling must be 0 (off) or 4, got {samples}")
         self.samples = samples
         self.scene = scene
         self.camera = camera
-        self.T_left_right = right_camera_in_left(camera, T_left_right)
+        self.T_left_right = T_left_right  # the right camera's pose in the left camera frame
         self.water = water
         self.seed = seed
         self.ctx = moderngl.create_standalone_context(backend="egl")

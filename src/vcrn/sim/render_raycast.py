@@ -14,7 +14,7 @@ import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from vcrn.camera import StereoCamera
-from vcrn.sim.render import StereoRender, check_pose, right_camera_in_left
+from vcrn.sim.render import StereoRender, check_pose
 from vcrn.sim.scene import Scene
 from vcrn.sim.water import WaterModel, post_process, vertex_light
 
@@ -27,12 +27,12 @@ class RaycastRenderer:
         scene: Scene,
         camera: StereoCamera,
         water: WaterModel,
+        T_left_right: np.ndarray,
         seed: int = 0,
-        T_left_right: np.ndarray | None = None,
     ) -> None:
         self.scene = scene
         self.camera = camera
-        self.T_left_right = right_camera_in_left(camera, T_left_right)
+        self.T_left_right = T_left_right  # the right camera's pose in the left camera frame
         self.water = water
         self.seed = seed
         seabed_v = scene.seabed_vertices()
