@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import moderngl
 import numpy as np
 
@@ -388,8 +389,9 @@ class GLRenderer:
 
     def _read_colour(self) -> np.ndarray:
         c = self.camera
-        data = self.post_fbo.read(components=3, alignment=1)
-        return np.frombuffer(data, dtype=np.uint8).reshape(c.height, c.width, 3).copy()
+        # RGBA then RGB by OpenCV: the driver's own RGBA -> RGB packing costs four times as much
+        rgba = np.frombuffer(self.post_fbo.read(components=4), dtype=np.uint8).reshape(c.height, c.width, 4)
+        return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
 
     def render(self, T_sps_cam: np.ndarray, frame_index: int = 0) -> StereoRender:
         """Render the left and right images and the left z-depth."""
@@ -403,8 +405,8 @@ class GLRenderer:
             self._draw(T_sps_cam, T_sps_cam, 0, frame_index, baked)
             left = self._read_colour()
             rgbz = np.frombuffer(self.radiance_tex.read(), dtype=np.float32)
-            z = rgbz.reshape(c.height, c.width, 4)[..., 3]
-            depth = np.where(z > 0, z, np.inf).astype(np.float32)
+            depth = rgbz.reshape(c.height, c.width, 4)[..., 3].copy()
+            depth[depth <= 0] = np.inf  # nothing drawn there
             self._draw(T_sps_right, T_sps_cam, 1, frame_index, baked)
             right = self._read_colour()
         return StereoRender(left, right, depth)
