@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import cv2
 import numpy as np
 from skimage import data as skdata
@@ -38,7 +40,7 @@ def test_coarse_disparity_seeds_the_block_match_on_middlebury():
     frontend = StereoFrontend(camera)
     left, right = to_gray(left), to_gray(right)
     keypoints = frontend.detect(left)[0]
-    guess = frontend.coarse_disparity(left, right, keypoints)
+    guess = frontend.coarse_disparity(left, right, keypoints, frontend.coarse_range(frontend.max_disparity))
     truth = disp[np.rint(keypoints[:, 1]).astype(int), np.rint(keypoints[:, 0]).astype(int)]
     known = np.isfinite(truth)
     seeded = known & np.isfinite(guess)
@@ -46,6 +48,25 @@ def test_coarse_disparity_seeds_the_block_match_on_middlebury():
     err = np.abs(guess[seeded] - truth[seeded])
     assert np.median(err) <= 1.5
     assert np.mean(err <= frontend.config.search_radius_px) >= 0.75
+
+
+def test_previous_pair_bounds_the_coarse_search_and_keeps_the_matches():
+    """In a sequence the coarse matcher searches only up to twice the previous pair's largest
+    disparity: here a previous pair whose disparities were half of this one's, so that bound is
+    this pair's own largest."""
+    left, right, disp = skdata.stereo_motorcycle()
+    camera = StereoCamera(994.978, 994.978, 311.193, 254.877, 0.193001, left.shape[1], left.shape[0])
+    frontend = StereoFrontend(camera)
+    left, right = to_gray(left), to_gray(right)
+    alone = frontend.features(left, right)
+    previous = replace(alone, disparity=alone.disparity / 2)
+    bounded = frontend.features(left, right, previous)
+    assert frontend.coarse_range(np.nanmax(alone.disparity)) < frontend.coarse_range(frontend.max_disparity)
+    assert bounded.has_depth.sum() >= 0.95 * alone.has_depth.sum()
+    xy = np.rint(bounded.keypoints[bounded.has_depth]).astype(int)
+    truth = disp[xy[:, 1], xy[:, 0]]
+    err = np.abs(bounded.disparity[bounded.has_depth] - truth)[np.isfinite(truth)]
+    assert np.median(err) <= 0.3 and np.mean(err > 2.0) <= 0.02
 
 
 def test_flatten_illumination_divides_out_a_smooth_light_pattern():

@@ -38,6 +38,7 @@ class FrontendConfig:
     coarse_block_px: int = 9
     coarse_uniqueness: int = 15  # StereoBM uniqueness ratio, percent (its default)
     coarse_texture: int = 10  # StereoBM texture threshold (its default)
+    disparity_growth: float = 2.0  # after a pair, the coarse search covers this times its largest disparity
     refine_window_px: int = 9
     search_radius_px: int = 3
     max_row_error_px: float = 1.0
@@ -259,11 +260,23 @@ class StereoFrontend:
         while levels < c.coarse_levels and side >> (levels + 1) >= 4 * c.coarse_block_px:
             levels += 1
         self.coarse_halvings = levels
-        self.coarse_disparities = 16 * int(np.ceil(self.max_disparity / 2**levels / 16))
-        self.coarse_matcher = cv2.StereoBM_create(self.coarse_disparities, c.coarse_block_px)
-        self.coarse_matcher.setUniquenessRatio(c.coarse_uniqueness)
-        self.coarse_matcher.setTextureThreshold(c.coarse_texture)
-        self.coarse_matcher.setSpeckleWindowSize(0)
+        self._coarse_matchers: dict[int, cv2.StereoBM] = {}
+
+    def coarse_range(self, largest_disparity: float) -> int:
+        """StereoBM's number of disparities (a multiple of 16) at the coarse level that covers
+        full-resolution disparities up to ``largest_disparity`` (at most ``max_disparity``)."""
+        d = min(largest_disparity, self.max_disparity) / 2**self.coarse_halvings
+        return 16 * max(int(np.ceil(d / 16)), 1)
+
+    def _coarse_matcher(self, disparities: int) -> cv2.StereoBM:
+        if disparities not in self._coarse_matchers:
+            c = self.config
+            m = cv2.StereoBM_create(disparities, c.coarse_block_px)
+            m.setUniquenessRatio(c.coarse_uniqueness)
+            m.setTextureThreshold(c.coarse_texture)
+            m.setSpeckleWindowSize(0)
+            self._coarse_matchers[disparities] = m
+        return self._coarse_matchers[disparities]
 
     def detect(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ORB keypoints (N, 2), octaves (N,) and descriptors (N, 32) of one image."""
@@ -281,30 +294,40 @@ class StereoFrontend:
         """Features of a stereo pair (RGB or grayscale)."""
         return self.features(to_gray(left), to_gray(right))
 
-    def features(self, left: np.ndarray, right: np.ndarray) -> StereoFeatures:
+    def features(
+        self, left: np.ndarray, right: np.ndarray, previous: StereoFeatures | None = None
+    ) -> StereoFeatures:
         """Features of the left image of a grayscale pair, matched on the right image's rows and
-        triangulated."""
+        triangulated. ``previous``, the features of the pair before in a sequence, bounds the
+        coarse search: the scene's depth changes little from one pair to the next, and the
+        coarse matcher's cost grows with its disparity range."""
         kl, ol, dl = self.detect(left)
         n = len(kl)
         disparity = np.full(n, np.nan, np.float32)
         right_y = np.full(n, np.nan, np.float32)
+        largest = self.max_disparity
+        if previous is not None and previous.has_depth.any():
+            largest = self.config.disparity_growth * float(np.nanmax(previous.disparity))
         if n:
-            self._match_rows(left, right, kl, disparity, right_y)
+            self._match_rows(left, right, kl, disparity, right_y, self.coarse_range(largest))
         points = np.full((n, 3), np.nan, np.float32)
         ok = np.isfinite(disparity)
         points[ok] = self.camera.triangulate(kl[ok], disparity[ok])
         return StereoFeatures(kl, ol, dl, disparity, right_y, points)
 
-    def coarse_disparity(self, left: np.ndarray, right: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
-        """Each keypoint's disparity (full-resolution px) from the coarse block matcher; NaN where
-        it found none. Both images are padded on the left by the disparity range, so that the
-        matcher also covers the left strip it would otherwise leave out."""
+    def coarse_disparity(
+        self, left: np.ndarray, right: np.ndarray, keypoints: np.ndarray, disparities: int
+    ) -> np.ndarray:
+        """Each keypoint's disparity (full-resolution px) from the coarse block matcher searching
+        ``disparities`` coarse pixels (``coarse_range``); NaN where it found none. Both images are
+        padded on the left by that range, so that the matcher also covers the left strip it would
+        otherwise leave out."""
         for _ in range(self.coarse_halvings):
             left, right = cv2.pyrDown(left), cv2.pyrDown(right)
-        pad = self.coarse_disparities
+        pad = disparities
         left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
         right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
-        coarse = self.coarse_matcher.compute(left, right)  # fixed point, 1/16 px; < 0: none
+        coarse = self._coarse_matcher(disparities).compute(left, right)  # fixed point, 1/16 px; < 0: none
         s = 2**self.coarse_halvings
         h, w = coarse.shape
         x = np.clip(np.rint((keypoints[:, 0] + 0.5) / s - 0.5).astype(int) + pad, pad, w - 1)
@@ -312,9 +335,9 @@ class StereoFrontend:
         d = coarse[y, x].astype(np.float32) * (s / 16.0)
         return np.where(d > 0, d, np.nan).astype(np.float32)
 
-    def _match_rows(self, left, right, kl, disparity, right_y) -> None:
+    def _match_rows(self, left, right, kl, disparity, right_y, coarse_disparities: int) -> None:
         c = self.config
-        guess = self.coarse_disparity(left, right, kl)
+        guess = self.coarse_disparity(left, right, kl, coarse_disparities)
         q = np.flatnonzero(np.isfinite(guess))
         x_right = kl[q, 0] - guess[q]
         if len(q) >= c.guess_neighbours:

@@ -212,7 +212,7 @@ class StereoOdometry:
         left, right = (
             flatten_illumination(to_gray(im), self.config.illumination_sigma_fraction) for im in (left, right)
         )
-        feats = self.frontend.features(left, right)  # KLT tracks the flattened left image too
+        feats = self.frontend.features(left, right, self.prev_feats)  # KLT tracks the flattened left too
         T_w_prev = self.T_w_cam
         if len(self.map) == 0:
             status, matches, inliers, reason = "init", 0, 0, ""
