@@ -209,3 +209,30 @@ def test_pnp_ransac_gives_a_pose_whose_landmarks_are_off_by_more_than_its_thresh
     assert np.linalg.norm(T[:3, 3] - T_cam_w[:3, 3]) < 0.05
     strict = StereoOdometry(camera, OdometryConfig(ransac_reprojection_px=1.0))
     assert strict._ransac(p_w, uv) is None  # 1 and 2 px: no consensus at all
+
+
+def test_ransac_is_skipped_only_where_the_prediction_already_fits_most_matches():
+    """The constant-velocity prediction stands in for RANSAC's pose when at least
+    ``prediction_inlier_fraction`` of the matches reproject within the RANSAC threshold."""
+    camera = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
+    rng = np.random.default_rng(5)
+    n = 100
+    p_cam = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3.5, 4.5, n)])
+    T_cam_w = make_T(exp_so3([0.01, -0.02, 0.3]), [0.2, -0.1, 0.05])
+    vo = StereoOdometry(camera)
+    vo.map.add(
+        transform_points(inv_T(T_cam_w), p_cam),
+        np.zeros((n, 3, 3)),
+        np.zeros((n, 32), np.uint8),
+        np.zeros((n, 2)),
+        0,
+    )
+    vo.velocity = np.eye(4)
+    uv = camera.project(p_cam) + rng.normal(0, 0.5, (n, 2))
+    lm = np.arange(n)
+    T = vo._predicted_pose_if_consistent(inv_T(T_cam_w), lm, uv)
+    assert T is not None and np.allclose(T, T_cam_w)
+    uv[: n // 2] += 10.0  # half the matches 10 px off: 50 % < 60 %
+    assert vo._predicted_pose_if_consistent(inv_T(T_cam_w), lm, uv) is None
+    vo.velocity = None  # no motion yet: no prediction to trust
+    assert vo._predicted_pose_if_consistent(inv_T(T_cam_w), lm, camera.project(p_cam)) is None

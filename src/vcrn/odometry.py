@@ -67,6 +67,7 @@ class OdometryConfig:
     match_ratio: float = 0.9
     ransac_reprojection_px: float = 2.0
     ransac_iterations: int = 100
+    prediction_inlier_fraction: float = 0.6  # RANSAC is skipped where the prediction fits this share
     refine_iterations: int = 6
     huber_sigma: float = 2.0
     huber_iterations: int = 2
@@ -262,10 +263,12 @@ class StereoOdometry:
         fallback = T_w_pred
         if matches < c.min_inliers:
             return fallback, "failed", matches, lm[:0], ft[:0], f"only {matches} map matches"
-        found = self._ransac(self.map.position[lm], feats.keypoints[ft])
-        if found is None:
-            return fallback, "failed", matches, lm[:0], ft[:0], "PnP RANSAC found no pose"
-        T_cam_w, _ = found
+        T_cam_w = self._predicted_pose_if_consistent(T_w_pred, lm, feats.keypoints[ft])
+        if T_cam_w is None:
+            found = self._ransac(self.map.position[lm], feats.keypoints[ft])
+            if found is None:
+                return fallback, "failed", matches, lm[:0], ft[:0], "PnP RANSAC found no pose"
+            T_cam_w, _ = found
         uv, bearings = self._follow_forward(left, lm, feats, ft, T_cam_w)
         T_cam_w, inl, p_post, cov_post = self._refine(T_cam_w, lm, feats, ft, uv, bearings)
         if inl.sum() < c.min_inliers:
@@ -286,6 +289,25 @@ class StereoOdometry:
         q, t, cost = best_per_query(q, t, cost, feats.keypoints, c.match_ratio, 3.0)
         good = cost <= c.max_hamming
         return front[q[good]], t[good]
+
+    def _predicted_pose_if_consistent(
+        self, T_w_pred: np.ndarray, lm: np.ndarray, uv: np.ndarray
+    ) -> np.ndarray | None:
+        """The constant-velocity prediction ``T_cam_w`` when it already puts most matches on their
+        keypoints (``prediction_inlier_fraction`` within the RANSAC threshold): RANSAC could only
+        find that basin again, and the refinement starts from either. None otherwise."""
+        c = self.config
+        if self.velocity is None:
+            return None
+        T_cam_w = inv_T(T_w_pred)
+        p_cam = transform_points(T_cam_w, self.map.position[lm])
+        error = np.full(len(lm), np.inf)
+        front = p_cam[:, 2] > 0.05
+        error[front] = np.linalg.norm(self.camera.project(p_cam[front]) - uv[front], axis=1)
+        consistent = int((error <= c.ransac_reprojection_px).sum())
+        if consistent < max(c.min_inliers, c.prediction_inlier_fraction * len(lm)):
+            return None
+        return T_cam_w
 
     def _ransac(self, p_w: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """PnP RANSAC: ``T_cam_w`` and the indices of its inliers, or None. Hypotheses come from
