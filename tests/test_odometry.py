@@ -236,3 +236,37 @@ def test_ransac_is_skipped_only_where_the_prediction_already_fits_most_matches()
     assert vo._predicted_pose_if_consistent(inv_T(T_cam_w), lm, uv) is None
     vo.velocity = None  # no motion yet: no prediction to trust
     assert vo._predicted_pose_if_consistent(inv_T(T_cam_w), lm, camera.project(p_cam)) is None
+
+
+def test_a_sudden_turn_is_found_again_from_a_sample_of_the_landmarks():
+    """A roll of 3 deg at one frame puts the constant-velocity prediction ~25 px off, beyond the
+    search radius: a wide search of a sample of the landmarks gives the pose, the step is right,
+    and no wide search of every landmark was needed."""
+    config = WarpedTextureConfig(width=640, height=480, frames=10)
+    down = np.diag([1.0, -1.0, -1.0])
+    poses = [make_T(down, [0.05 * k, 0.0, 3.0]) for k in range(config.frames)]
+    for k in range(6, config.frames):
+        poses[k] = poses[k] @ make_T(exp_so3([0.0, np.radians(3.0), 0.0]))
+    seq = WarpedTextureSequence(config, np.stack(poses))
+    vo = StereoOdometry(seq.camera)
+    searches = []
+    match = vo._match
+
+    def recorded(feats, T_w_pred, radius, landmarks=None):
+        searches.append((radius, len(vo.map) if landmarks is None else len(landmarks)))
+        return match(feats, T_w_pred, radius, landmarks)
+
+    vo._match = recorded
+    steps = []
+    for frame in seq:
+        searches.clear()
+        steps.append(vo.process(frame.index, frame.timestamp, frame.left, frame.right))
+        if frame.index == 6:
+            turn_searches = list(searches)
+    assert all(s.status != "failed" for s in steps)
+    wide = vo.config.lost_search_fraction * seq.camera.width
+    assert any(r == wide and n <= vo.config.rematch_sample for r, n in turn_searches), turn_searches
+    assert not any(r == wide and n > vo.config.rematch_sample for r, n in turn_searches), turn_searches
+    truth = inv_T(poses[5]) @ poses[6]
+    assert np.linalg.norm(steps[6].T_prev_cur[:3, 3] - truth[:3, 3]) < 0.01
+    assert rotation_angle_deg(steps[6].T_prev_cur[:3, :3].T @ truth[:3, :3]) < 0.1

@@ -63,6 +63,7 @@ class OdometryConfig:
     search_radius_px: float = 15.0
     lost_search_fraction: float = 0.2
     rematch_fraction: float = 0.5
+    rematch_sample: int = 200  # landmarks searched wide where the prediction missed
     max_hamming: int = 64
     match_ratio: float = 0.9
     ransac_reprojection_px: float = 2.0
@@ -253,12 +254,12 @@ class StereoOdometry:
         )
         lm, ft = self._match(feats, T_w_pred, radius)
         # a turn that speeds up or slows down defeats the constant-velocity prediction: far fewer
-        # matches than last time means searching again, wide
+        # matches than last time means searching again
         expected = max(2 * c.min_inliers, c.rematch_fraction * self.last_inliers)
         if len(lm) < expected and radius < c.lost_search_fraction * self.camera.width:
-            wide = self._match(feats, T_w_pred, c.lost_search_fraction * self.camera.width)
-            if len(wide[0]) > len(lm):
-                lm, ft = wide
+            T_w_again, again = self._rematch(feats, T_w_pred)
+            if len(again[0]) > len(lm):
+                T_w_pred, (lm, ft) = T_w_again, again
         matches = len(lm)
         fallback = T_w_pred
         if matches < c.min_inliers:
@@ -277,13 +278,42 @@ class StereoOdometry:
         self.last_inliers = int(inl.sum())
         return inv_T(T_cam_w), "ok", matches, lm[inl], ft[inl], ""
 
-    def _match(self, feats: StereoFeatures, T_w_pred: np.ndarray, radius: float):
-        c = self.config
-        p_cam = transform_points(inv_T(T_w_pred), self.map.position)
+    def _rematch(self, feats: StereoFeatures, T_w_pred: np.ndarray):
+        """The pose to match around and the matches, where the prediction missed: a sample of the
+        landmarks (one per grid cell) searched wide gives a PnP pose, around which all of them
+        are searched again at the usual radius; all of them searched wide where that finds none.
+        A wide search of every landmark cost four times a whole position."""
+        c, cam = self.config, self.camera
+        wide = c.lost_search_fraction * cam.width
+        visible = self._visible(T_w_pred)[0]
+        uv_last = self.map.last_uv[visible].astype(float)
+        cell = np.sqrt(cam.width * cam.height / c.rematch_sample)
+        sample = visible[_one_per_cell(uv_last, np.ones(len(visible), bool), cell)]
+        lm, ft = self._match(feats, T_w_pred, wide, sample)
+        if len(lm) >= c.min_inliers:
+            found = self._ransac(self.map.position[lm], feats.keypoints[ft])
+            if found is not None:
+                T_w_found = inv_T(found[0])
+                return T_w_found, self._match(feats, T_w_found, c.search_radius_px)
+        return T_w_pred, self._match(feats, T_w_pred, wide)
+
+    def _visible(self, T_w_pred: np.ndarray, landmarks: np.ndarray | None = None):
+        """The landmarks (of ``landmarks``, default all) in front of the predicted camera and
+        inside its image, and their predicted pixels."""
+        rows = np.arange(len(self.map)) if landmarks is None else landmarks
+        p_cam = transform_points(inv_T(T_w_pred), self.map.position[rows])
         front = np.flatnonzero(p_cam[:, 2] > 0.05)
         uv = self.camera.project(p_cam[front])
         inside = self.camera.in_image(uv)
-        front, uv = front[inside], uv[inside]
+        return rows[front[inside]], uv[inside]
+
+    def _match(
+        self, feats: StereoFeatures, T_w_pred: np.ndarray, radius: float, landmarks: np.ndarray | None = None
+    ):
+        """Landmark and feature rows of the matches: each visible landmark (of ``landmarks``,
+        default all) against the keypoints within ``radius`` of its predicted pixel."""
+        c = self.config
+        front, uv = self._visible(T_w_pred, landmarks)
         q, t = pairs_in_windows(uv, feats.keypoints.astype(float), radius, radius)
         cost = hamming(self.map.descriptors, feats.descriptors, front[q], t)
         q, t, cost = best_per_query(q, t, cost, feats.keypoints, c.match_ratio, 3.0)
