@@ -11,6 +11,7 @@ from vcrn.geometry import (
     inv_T,
     log_so3,
     make_T,
+    nearest_rigid,
     quat_xyzw_from_R,
     rotation_angle_deg,
     skew,
@@ -82,3 +83,15 @@ def test_log_so3_inverts_exp_so3_and_skew_is_the_cross_product(w, v):
     w = w * 0.5  # below pi
     assert np.allclose(log_so3(exp_so3(w)), w, atol=1e-9)
     assert np.allclose(skew(v) @ w, np.cross(v, w))
+
+
+@given(vec, vec)
+def test_nearest_rigid_puts_a_drifted_rotation_back_on_so3(w, t):
+    T = random_T(w, t)
+    drifted = T.copy()
+    drifted[:3, :3] += 1e-5 * np.arange(9).reshape(3, 3)  # what compounded rounding looks like
+    fixed = nearest_rigid(drifted)
+    R = fixed[:3, :3]
+    assert np.abs(R.T @ R - np.eye(3)).max() < 1e-12 and np.linalg.det(R) > 0
+    assert np.abs(fixed - T).max() < 1e-4
+    assert np.allclose(nearest_rigid(T), T, atol=1e-12)

@@ -32,6 +32,11 @@ def test_vo_on_warped_texture_is_accurate_and_deterministic():
     assert np.array_equal(a.poses, b.poses), "two runs must give identical output"
     est, gt = metrics.associate(a, seq.ground_truth_in_first_camera())
     assert metrics.ape(est, gt, align_se3=False).max < 0.01
+    # most steps start the refinement from the prediction, a product of earlier poses: the
+    # chain stays on SO(3) to rounding (without nearest_rigid it had left it by 8e-13 here, and
+    # by 4e-5 after 30 steps of a navigator test, compounding)
+    R = a.poses[:, :3, :3]
+    assert np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() < 1e-14
 
 
 class CameraFixedLight:

@@ -33,6 +33,17 @@ def inv_T(T_a_b: Array) -> Array:
     return T_b_a
 
 
+def nearest_rigid(T_a_b: Array) -> Array:
+    """``T_a_b`` with its rotation replaced by the nearest rotation matrix (SVD). Products of
+    poses leave SO(3) by rounding, and ``inv_T`` (a transpose) amplifies that in a chain that
+    never restarts from a freshly built rotation."""
+    U, _, Vt = np.linalg.svd(T_a_b[:3, :3])
+    R = U @ Vt
+    if np.linalg.det(R) < 0:
+        R = U @ np.diag([1.0, 1.0, -1.0]) @ Vt
+    return make_T(R, T_a_b[:3, 3])
+
+
 def transform_points(T_a_b: Array, p_b: Array) -> Array:
     """Map (N, 3) points from frame b into frame a."""
     p_b = np.asarray(p_b, dtype=float)

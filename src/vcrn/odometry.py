@@ -43,7 +43,7 @@ from vcrn.gauss_newton import (
     sampson_rows,
     stereo_residuals,
 )
-from vcrn.geometry import exp_so3, inv_T, make_T, skew, transform_points
+from vcrn.geometry import exp_so3, inv_T, make_T, nearest_rigid, skew, transform_points
 from vcrn.trajectory import Trajectory
 
 CONVERGED_STEP = 1e-6  # pose step (m, rad) below which the refinement has converged
@@ -272,6 +272,7 @@ class StereoOdometry:
             T_cam_w, _ = found
         uv, bearings = self._follow_forward(left, lm, feats, ft, T_cam_w)
         T_cam_w, inl, p_post, cov_post = self._refine(T_cam_w, lm, feats, ft, uv, bearings)
+        T_cam_w = nearest_rigid(T_cam_w)  # it may start from the prediction, a product of poses
         if inl.sum() < c.min_inliers:
             return fallback, "failed", matches, lm[:0], ft[:0], f"only {int(inl.sum())} inliers"
         self.map.update(lm[inl], p_post[inl], cov_post[inl], feats.descriptors[ft[inl]], uv[inl], self.count)
