@@ -164,8 +164,10 @@ def test_too_few_inliers_is_reported_not_hidden():
 
 
 def test_kitti_excerpt_accuracy():
-    """Issue targets: ATE <= 5 cm and RPE <= 0.60 % (2.67 cm and 0.592 % since keypoints without
-    stereo depth add epipolar residuals; 3.33 cm and 0.728 % before)."""
+    """Issue targets: ATE <= 5 cm and RPE <= 0.60 % (3.13 cm and 0.598 % with RANSAC skipped where
+    the prediction fits and the coarse stereo search bounded by the previous pair; 2.67 cm and
+    0.592 % before; 3.33 cm and 0.728 % before keypoints without stereo depth added epipolar
+    residuals)."""
     ds = open_dataset(shared_path("kitti-odometry-06-0000-0050"))
     est, gt = metrics.associate(trajectory_of(list(run_odometry(ds))), ds.ground_truth_in_first_camera())
     assert metrics.ape(est, gt).rmse <= 0.05
