@@ -3,11 +3,12 @@ the technique guarantees on the working runs.
 
 Issue 5's headline target (network RMS <= 0.35 x plain VO after the first reference) is not met
 on every run: plain VO drifts only a few cm over these runs (quick demo: 2-5 cm RMS; the full
-demo: 1.2 cm far, 5.6 cm near, where the near run meets it), and a reference cannot bring the
+demo: 1.3 cm far, 5.9 cm near, where the near run meets it), and a reference cannot bring the
 error below its point's own error plus the drift since. The test asserts what holds whatever the VO's drift:
 every run references the survey's PR1s at least twice, each accepted PR1 reference leaves the
 error within its point's true error + 3 cm (issue 5), and the network's RMS after its first
-reference exceeds plain VO's by at most 1 cm (the references' own noise). The ratio is reported."""
+reference exceeds plain VO's by at most 1 cm (the references' own noise); every run's object
+references leave the SPS-frame error within 6 cm (issue 5). The ratio is reported."""
 
 from __future__ import annotations
 
@@ -75,3 +76,16 @@ def test_references_reset_the_error_and_the_network_is_no_worse_than_plain_vo(qu
         if rms_net > rms_vo + NO_WORSE_M:
             failures.append(figure)
     assert not failures, "; ".join(failures) + " | all: " + "; ".join(figures)
+
+
+def test_object_references_bring_the_sps_error_within_issue_5s_bound(quick_demo):
+    """Issue 5: after an object reference the error in the SPS frame is at most 6 cm; at 600x450
+    every working run recognises an object (corners are detected at the same working width as
+    at full size)."""
+    out, _ = quick_demo
+    data = json.loads((out / "evaluation.json").read_text())
+    for run in demo.WORKING_RUNS:
+        objects = [r for r in data[run]["references"] if r["kind"] in ("PR2", "recognition")]
+        assert objects, f"{run}: no accepted object reference"
+        for r in objects:
+            assert r["after_m"] <= 0.06, f"{run}: object reference at {r['position']}: {r['after_m']:.3f} m"

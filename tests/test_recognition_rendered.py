@@ -72,6 +72,25 @@ def test_manifold_pose_in_object_frame_from_rendered_pair(sim, altitude, yaw, of
     assert result.matched >= 8
 
 
+def test_manifold_recognised_from_a_half_size_pair() -> None:
+    """A 600x450 camera in coastal water (``vcrn demo --quick``): corners are detected at the same
+    working width as at 1200x900, so the pixel-sized parameters keep their meaning (detected at
+    half of 600 px, only 2 corners stood above the seabed here)."""
+    scene = build_scene(0)
+    camera = StereoCamera.from_fov(600, 450, 70.0, 0.25)
+    renderer = make_renderer(scene, camera, water="coastal", seed=0)
+    manifold = scene.sps_model.get("manifold")
+    T_sps_cam = above(manifold, 4.0, 1.0, (0.0, 0.2))
+    image = renderer.render(T_sps_cam)
+    renderer.close()
+    result = recognize(Frame(image.left, image.right), camera, scene.sps_model)
+    assert result.recognized, result.reason
+    assert result.object_id == "manifold"
+    T_obj_cam_true = inv_T(manifold.T) @ T_sps_cam
+    assert np.linalg.norm(result.T_obj_cam[:3, 3] - T_obj_cam_true[:3, 3]) < 0.06
+    assert rotation_angle_deg(result.T_obj_cam[:3, :3].T @ T_obj_cam_true[:3, :3]) < 1.0
+
+
 def test_no_wrong_pose_accepted_on_evaluation_frames(sim) -> None:
     """Seabed-only frames, frames of another object than asked, and accepted poses of the asked
     object more than 10 cm or 2 deg off: none of them may be accepted."""

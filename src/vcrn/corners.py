@@ -31,9 +31,9 @@ from vcrn.frontend import to_gray
 
 @dataclass(frozen=True)
 class CornerParams:
-    """Tuning of the corner front end (defaults chosen for 1200x900 images at 2-10 m range)."""
+    """Tuning of the corner front end (defaults chosen for 2-10 m range; pixel sizes at ``detect_width``)."""
 
-    detect_scale: float = 0.5  # corners are detected and paired on images resized by this
+    detect_width: int = 600  # corners are detected and paired on images resized to this width (or less)
     max_corners: int = 2500  # strongest Harris peaks kept per image
     quality: float = 0.002  # peak threshold relative to the strongest response
     min_response: float = 1e-7  # absolute threshold (image scaled to [0, 1]): flat images give none
@@ -235,14 +235,16 @@ def stereo_cloud(
 ) -> StereoCloud:
     """Harris corners of the left image matched on the right image and triangulated.
 
-    Positions use the quadratic peak of the Harris response at ``detect_scale`` (about half a
-    full-size pixel at 0.5); call :func:`refine_cloud` on the points that matter for
-    ``cornerSubPix`` accuracy. Empty or featureless images give an empty cloud.
+    Detection runs on the images resized to ``detect_width`` (never enlarged), so that the
+    pixel-sized parameters mean the same at every camera resolution. Positions use the quadratic
+    peak of the Harris response there (about half a full-size pixel at 1200 px wide); call
+    :func:`refine_cloud` on the points that matter for ``cornerSubPix`` accuracy. Empty or
+    featureless images give an empty cloud.
     """
     gray_left, gray_right = to_gray(left), to_gray(right)
     if gray_left.shape != gray_right.shape:
         raise ValueError(f"left and right images differ in size: {gray_left.shape} vs {gray_right.shape}")
-    scale = params.detect_scale
+    scale = min(1.0, params.detect_width / max(gray_left.shape[1], 1))
     detect_camera = camera
     if scale != 1.0 and gray_left.size > 0:
         size = (max(1, round(gray_left.shape[1] * scale)), max(1, round(gray_left.shape[0] * scale)))
