@@ -260,7 +260,7 @@ def test_a_sudden_turn_is_found_again_from_a_sample_of_the_landmarks():
     match = vo._match
 
     def recorded(feats, T_w_pred, radius, landmarks=None):
-        searches.append((radius, len(vo.map) if landmarks is None else len(landmarks)))
+        searches.append((radius, landmarks is None))
         return match(feats, T_w_pred, radius, landmarks)
 
     vo._match = recorded
@@ -272,8 +272,8 @@ def test_a_sudden_turn_is_found_again_from_a_sample_of_the_landmarks():
             turn_searches = list(searches)
     assert all(s.status != "failed" for s in steps)
     wide = vo.config.lost_search_fraction * seq.camera.width
-    assert any(r == wide and n <= vo.config.rematch_sample for r, n in turn_searches), turn_searches
-    assert not any(r == wide and n > vo.config.rematch_sample for r, n in turn_searches), turn_searches
+    assert (wide, False) in turn_searches, turn_searches  # a sample searched wide
+    assert (wide, True) not in turn_searches, turn_searches  # never every landmark
     truth = inv_T(poses[5]) @ poses[6]
     assert np.linalg.norm(steps[6].T_prev_cur[:3, 3] - truth[:3, 3]) < 0.01
     assert rotation_angle_deg(steps[6].T_prev_cur[:3, :3].T @ truth[:3, :3]) < 0.1

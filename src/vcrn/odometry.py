@@ -63,7 +63,7 @@ class OdometryConfig:
     search_radius_px: float = 15.0
     lost_search_fraction: float = 0.2
     rematch_fraction: float = 0.5
-    rematch_sample: int = 200  # landmarks searched wide where the prediction missed
+    rematch_sample: int = 200  # about this many (one per cell) searched wide where the prediction missed
     max_hamming: int = 64
     match_ratio: float = 0.9
     ransac_reprojection_px: float = 2.0
@@ -324,9 +324,10 @@ class StereoOdometry:
     def _predicted_pose_if_consistent(
         self, T_w_pred: np.ndarray, lm: np.ndarray, uv: np.ndarray
     ) -> np.ndarray | None:
-        """The constant-velocity prediction ``T_cam_w`` when it already puts most matches on their
-        keypoints (``prediction_inlier_fraction`` within the RANSAC threshold): RANSAC could only
-        find that basin again, and the refinement starts from either. None otherwise."""
+        """The predicted pose ``T_cam_w`` (constant velocity, or the rematch's) when it already puts
+        most matches on their keypoints (``prediction_inlier_fraction`` within the RANSAC
+        threshold): RANSAC could only find that basin again, and the refinement starts from
+        either. None otherwise."""
         c = self.config
         if self.velocity is None:
             return None
