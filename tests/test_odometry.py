@@ -198,14 +198,22 @@ def test_cli_synthetic_then_odometry(tmp_path):
     assert len(read_tum(out)) == 6
 
 
+PNP_CAMERA = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
+PNP_T_CAM_W = make_T(exp_so3([0.01, -0.02, 0.3]), [0.2, -0.1, 0.05])
+
+
+def points_ahead(rng: np.random.Generator, n: int) -> np.ndarray:
+    """``n`` camera-frame points 3.5-4.5 m ahead, spread over the view of ``PNP_CAMERA``."""
+    return np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3.5, 4.5, n)])
+
+
 def test_pnp_ransac_gives_a_pose_whose_landmarks_are_off_by_more_than_its_threshold_a_second_try():
     """Landmarks triangulated poorly (a repeating pattern, little depth) reproject 2.5-3.5 px off
     the truth: the 2 px RANSAC finds no consensus, its retry at twice that finds the pose."""
-    camera = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
+    camera, T_cam_w = PNP_CAMERA, PNP_T_CAM_W
     rng = np.random.default_rng(3)
     n = 60
-    p_cam = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3.5, 4.5, n)])
-    T_cam_w = make_T(exp_so3([0.01, -0.02, 0.3]), [0.2, -0.1, 0.05])
+    p_cam = points_ahead(rng, n)
     p_w = transform_points(inv_T(T_cam_w), p_cam)
     angle = rng.uniform(0, 2 * np.pi, n)
     off = rng.uniform(2.5, 3.5, n)[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
@@ -221,11 +229,10 @@ def test_pnp_ransac_gives_a_pose_whose_landmarks_are_off_by_more_than_its_thresh
 def test_ransac_is_skipped_only_where_the_prediction_already_fits_most_matches():
     """The constant-velocity prediction stands in for RANSAC's pose when at least
     ``prediction_inlier_fraction`` of the matches reproject within the RANSAC threshold."""
-    camera = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
+    camera, T_cam_w = PNP_CAMERA, PNP_T_CAM_W
     rng = np.random.default_rng(5)
     n = 100
-    p_cam = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3.5, 4.5, n)])
-    T_cam_w = make_T(exp_so3([0.01, -0.02, 0.3]), [0.2, -0.1, 0.05])
+    p_cam = points_ahead(rng, n)
     vo = StereoOdometry(camera)
     vo.map.add(
         transform_points(inv_T(T_cam_w), p_cam),

@@ -54,6 +54,15 @@ def above(obj, altitude: float, yaw: float, offset=(0.0, 0.0)) -> np.ndarray:
     return make_T(R, [obj.T[0, 3] + offset[0], obj.T[1, 3] + offset[1], top + altitude])
 
 
+def assert_recognised_pose(result, obj, T_sps_cam: np.ndarray, max_m: float, max_deg: float) -> None:
+    """``result`` recognised ``obj`` with the camera pose in its frame within ``max_m`` / ``max_deg``."""
+    assert result.recognized, result.reason
+    assert result.object_id == obj.id
+    T_obj_cam_true = inv_T(obj.T) @ T_sps_cam
+    assert np.linalg.norm(result.T_obj_cam[:3, 3] - T_obj_cam_true[:3, 3]) < max_m
+    assert rotation_angle_deg(result.T_obj_cam[:3, :3].T @ T_obj_cam_true[:3, :3]) < max_deg
+
+
 @pytest.mark.parametrize(
     ("altitude", "yaw", "offset"),
     [(3.2, 0.3, (0.2, -0.1)), (4.8, -1.4, (0.1, 0.3))],
@@ -64,11 +73,7 @@ def test_manifold_pose_in_object_frame_from_rendered_pair(sim, altitude, yaw, of
     T_sps_cam = above(manifold, altitude, yaw, offset)
     image = renderer.render(T_sps_cam)
     result = recognize(Frame(image.left, image.right), CAMERA, scene.sps_model)
-    assert result.recognized, result.reason
-    assert result.object_id == "manifold"
-    T_obj_cam_true = inv_T(manifold.T) @ T_sps_cam
-    assert np.linalg.norm(result.T_obj_cam[:3, 3] - T_obj_cam_true[:3, 3]) < 0.03
-    assert rotation_angle_deg(result.T_obj_cam[:3, :3].T @ T_obj_cam_true[:3, :3]) < 0.5
+    assert_recognised_pose(result, manifold, T_sps_cam, 0.03, 0.5)
     assert result.matched >= 8
 
 
@@ -84,11 +89,7 @@ def test_manifold_recognised_from_a_half_size_pair() -> None:
     image = renderer.render(T_sps_cam)
     renderer.close()
     result = recognize(Frame(image.left, image.right), camera, scene.sps_model)
-    assert result.recognized, result.reason
-    assert result.object_id == "manifold"
-    T_obj_cam_true = inv_T(manifold.T) @ T_sps_cam
-    assert np.linalg.norm(result.T_obj_cam[:3, 3] - T_obj_cam_true[:3, 3]) < 0.06
-    assert rotation_angle_deg(result.T_obj_cam[:3, :3].T @ T_obj_cam_true[:3, :3]) < 1.0
+    assert_recognised_pose(result, manifold, T_sps_cam, 0.06, 1.0)
 
 
 def test_no_wrong_pose_accepted_on_evaluation_frames(sim) -> None:
