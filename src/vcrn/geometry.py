@@ -78,8 +78,17 @@ def rotation_angle_deg(R: Array) -> float:
 
 
 def exp_so3(w: Array) -> Array:
-    """Rotation matrix of a rotation vector (axis * angle, radians)."""
-    return Rotation.from_rotvec(np.asarray(w, dtype=float)).as_matrix()
+    """Rotation matrix of a rotation vector (axis * angle, radians): Rodrigues' formula, with
+    its series below 1e-4 rad (a tenth of scipy's cost, and the odometry calls it every step)."""
+    w = np.asarray(w, dtype=float)
+    theta2 = float(w @ w)
+    if theta2 < 1e-8:
+        a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        theta = np.sqrt(theta2)
+        a, b = np.sin(theta) / theta, (1.0 - np.cos(theta)) / theta2
+    W = skew(w)
+    return np.eye(3) + a * W + b * (W @ W)
 
 
 def log_so3(R: Array) -> Array:

@@ -101,6 +101,9 @@ class OdometryStep:
     inlier_features: np.ndarray = field(default_factory=lambda: np.empty(0, np.intp))  # rows of features
 
 
+SO3_GENERATORS = np.stack([skew(e) for e in np.eye(3)])  # [e_i]x: d/dphi_i of (I + [phi]x)
+
+
 @dataclass
 class Bearings:
     """Keypoints without stereo depth in the previous image and where KLT found them in this one."""
@@ -122,11 +125,14 @@ class Bearings:
         T = T_cam_w @ self.T_w_prev
         R, t = T[:3, :3], T[:3, 3]
         K_inv = np.linalg.inv(K)
-        F = K_inv.T @ skew(t) @ R @ K_inv
+        t_x = skew(t)
+        F = K_inv.T @ t_x @ R @ K_inv
         # E = [t]x R with t <- t + phi x t + rho and R <- (I + [phi]x) R, to first order: the six
-        # derivatives of E, then (in the kernel) of the numerator and normaliser of every distance
-        axes = [skew(e) for e in np.eye(3)]
-        dE = np.stack([a @ R for a in axes] + [skew(a @ t) @ R + skew(t) @ a @ R for a in axes])
+        # derivatives of E, then (in the kernel) of the numerator and normaliser of every distance;
+        # [e_i x t]x = t e_i^T - e_i t^T
+        G_R = SO3_GENERATORS @ R
+        cross_x = t[None, :, None] * np.eye(3)[:, None, :] - np.eye(3)[:, :, None] * t[None, None, :]
+        dE = np.concatenate([G_R, cross_x @ R + t_x @ G_R])
         dF = K_inv.T @ dE @ K_inv
         s, J = sampson_rows(self.x_prev, self.x_cur, F, np.ascontiguousarray(dF))
         return s, J
