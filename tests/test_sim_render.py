@@ -9,6 +9,7 @@ import pytest
 from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
+from vcrn.sim import render_gl
 from vcrn.sim.albedo_atlas import SLOTS_PER_SIDE, TILE, AlbedoAtlas, ground_box
 from vcrn.sim.render import make_renderer, right_camera_in_left
 from vcrn.sim.scene import build_scene
@@ -335,6 +336,29 @@ def test_multisampled_boxes_hold_every_painted_triangle_in_view(scene, gl_none):
     assert in_view >= 2 and len(boxes) == in_view
     assert 0 < sum(w * h for _, _, w, h in boxes) < 0.5 * CAMERA.width * CAMERA.height
     assert gl_none._painted_boxes(inv_T(looking_down(scene, -40.0, 20.0, 0.0, 4.0))) == []
+
+
+def test_multisampling_only_near_edges_draws_what_multisampling_whole_boxes_draws(scene, monkeypatch):
+    """Away from the painted edges every sample of a pixel sees the same triangle, so drawing
+    the objects once per pixel there changes nothing: the same views rendered with the edge tiles
+    and with the whole boxes multisampled agree but for a few pixels (where parts interpenetrate,
+    along lines that are no triangle's edge)."""
+    centres = [scene.sps_model.get(name).T[:2, 3] for name in ("manifold", "wellhead")]
+    views = [looking_down(scene, *c, 25.0, 3.5) for c in centres]
+    r = make_renderer(scene, CAMERA, water="coastal", backend="gl")
+    near_edges = [r.render(T, k) for k, T in enumerate(views)]
+    assert r._write_edge_tiles(inv_T(views[0]), r._painted_boxes(inv_T(views[0]))) > 0
+    r.close()
+    monkeypatch.setattr(render_gl, "edge_tiles", lambda uv, w, h: np.array([[0, 0, w, h]], np.float32))
+    r = make_renderer(scene, CAMERA, water="coastal", backend="gl")
+    whole_boxes = [r.render(T, k) for k, T in enumerate(views)]
+    r.close()
+    for a, b in zip(near_edges, whole_boxes, strict=True):
+        for side in ("left", "right"):
+            diff = np.abs(getattr(a, side).astype(int) - getattr(b, side).astype(int))
+            assert diff.mean() < 0.001 and (diff > 2).mean() < 1e-5
+        assert np.array_equal(np.isfinite(a.depth), np.isfinite(b.depth))
+        assert np.nanmax(np.abs(a.depth - b.depth)[np.isfinite(a.depth)]) < 1e-4
 
 
 def test_a_rotated_right_camera_shifts_its_image_by_f_tan_angle(scene, gl_none):

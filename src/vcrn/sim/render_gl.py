@@ -3,9 +3,12 @@
 Pass 1 draws the objects (flat-shaded, painted) and the visible seabed tiles (textured by
 ``shaders/seabed.glsl``, read back from the baked ``AlbedoAtlas`` where the view allows), lit and
 attenuated in the fragment shader, into a float radiance target plus a linear z-depth target.
-Pass 2 (``shaders/post.frag``) applies blur, vignetting, sensor noise and gamma into an 8-bit
-target. No mipmaps; without multisampling the ray-cast backend reproduces this sampling (the
-baked albedo differs from the direct one by its bilinear resampling, under a grey level).
+With multisampling, the painted objects are multisampled only in the tiles near their edges
+(``edge_tiles.py``: elsewhere all samples of a pixel agree) and drawn once per pixel in pass 1
+everywhere else; ``shaders/resolve.frag`` combines the two. Pass 2 (``shaders/post.frag``)
+applies blur, vignetting, sensor noise and gamma into an 8-bit target. No mipmaps; without
+multisampling the ray-cast backend reproduces this sampling (the baked albedo differs from the
+direct one by its bilinear resampling, under a grey level).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 from vcrn.camera import StereoCamera
 from vcrn.geometry import inv_T
 from vcrn.sim.albedo_atlas import AlbedoAtlas, ground_box
+from vcrn.sim.edge_tiles import TILE_PX, edge_tiles, feature_edges
 from vcrn.sim.render import StereoRender, check_pose
 from vcrn.sim.scene import Scene
 from vcrn.sim.texture import texture_stack
@@ -27,7 +31,7 @@ from vcrn.sim.water import NOISE_FIELD, WaterModel, lamp_positions, noise_field,
 SHADERS = Path(__file__).parent / "shaders"
 NEAR = 0.05
 FAR = 300.0
-ATLAS_UNIT, NOISE_UNIT = 8, 9  # texture units (the seabed's own textures take 3-7)
+ATLAS_UNIT, NOISE_UNIT, SAMPLE_DEPTH_UNIT = 8, 9, 10  # texture units (the seabed's textures take 3-7)
 SURFACES = ("seabed", "silted")  # the textured surfaces, each with a direct and a baked program
 
 
@@ -151,8 +155,13 @@ class GLRenderer:
         textured = np.repeat(colours[:, 0] < 0, 3)
         owner = np.repeat(np.arange(len(scene.objects)), [len(m.triangles()[0]) for m in scene.objects])
         painted = colours[:, 0] >= 0
-        # per object, its painted triangles (T, 3, 3) in SPS: where multisampling is needed
-        self.painted_groups = [tris[painted & (owner == k)] for k in range(len(scene.objects))]
+        # per object, its painted triangles (T, 3, 3) in SPS, and their edges (E, 2, 3): the
+        # multisampled boxes, and in them the tiles that multisampling changes
+        groups = [painted & (owner == k) for k in range(len(scene.objects))]
+        self.painted_groups = [tris[g] for g in groups]
+        self.painted_edges = np.concatenate(
+            [feature_edges(tris[g], tri_normals[g], colours[g]) for g in groups]
+        )
         painted_vbo = ctx.buffer(obj[~textured].tobytes())
         layout = ("3f 3f 3f", "a_position", "a_normal", "a_colour")
         self.object_vao = ctx.vertex_array(self.object_prog, [(painted_vbo, *layout)])
@@ -182,16 +191,32 @@ class GLRenderer:
             self.seabed_tex = ctx.texture(size, 4, dtype="f4")
             self.seabed_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.seabed_fbo = ctx.framebuffer([self.seabed_tex], ctx.depth_renderbuffer(size))
+            # the multisampled depth is a texture: the resolve tells a sample drawn in this view
+            # (nearer than the far plane) from one left from an earlier view
             self.samples_tex = ctx.texture(size, 4, samples=self.samples, dtype="f4")
-            depth = ctx.depth_renderbuffer(size, samples=self.samples)
-            self.scene_fbo = ctx.framebuffer([self.samples_tex], depth)
+            self.samples_depth = ctx.depth_texture(size, samples=self.samples)
+            self.scene_fbo = ctx.framebuffer([self.samples_tex], self.samples_depth)
+            self.scene_fbo.clear(depth=0.0)  # kept there outside a view's edge tiles (_draw)
             self.resolve_prog = self._program(
-                "post.vert", "resolve.frag", f"#define SAMPLES {self.samples}\n"
+                "tiles.vert", "resolve.frag", f"#define SAMPLES {self.samples}\n"
             )
             self.resolve_prog["u_samples"] = 1
             self.resolve_prog["u_seabed"] = 2
-            self.resolve_vao = ctx.vertex_array(self.resolve_prog, [])
+            self.resolve_prog["u_sample_depth"] = SAMPLE_DEPTH_UNIT
             self.resolve_fbo = ctx.framebuffer([self.radiance_tex])
+            # a view's edge tiles as instanced rectangles (clipped to the boxes): the depth marks
+            # that keep the objects in or out of them, and the resolve
+            self.tile_prog = self._program("tiles.vert", "depth_only.frag")
+            for prog in (self.tile_prog, self.resolve_prog):
+                prog["u_window"] = size
+            self.resolve_prog["u_depth"] = 0.0
+            self.whole_image = np.array([[0, 0, cam.width, cam.height]], np.float32)
+            tiles = -(-cam.width // TILE_PX) * -(-cam.height // TILE_PX)
+            # at most a rectangle per tile and box, a box per object
+            self.tile_buffer = ctx.buffer(reserve=tiles * max(len(scene.objects), 1) * 16)
+            layout = [(self.tile_buffer, "4f/i", "a_rect")]
+            self.tile_vao = ctx.vertex_array(self.tile_prog, layout)
+            self.resolve_vao = ctx.vertex_array(self.resolve_prog, layout)
         else:
             self.scene_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
         self.post_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
@@ -315,31 +340,36 @@ class GLRenderer:
         ctx.disable(moderngl.CULL_FACE)
         tiles = self._visible_tiles(T_view_sps)
         if self.samples:
+            # the painted objects once per pixel, except in the tiles near their edges (where
+            # multisampling changes a pixel: edge_tiles.py), which show the seabed here
+            boxes = self._painted_boxes(T_view_sps)
+            n_tiles = self._write_edge_tiles(T_view_sps, boxes) if boxes else 0
             self.seabed_fbo.use()
             self.seabed_fbo.clear(*self.water.veiling_light, 0.0, depth=1.0)
-            self._render(self.silted_vaos[baked])  # first: early z spares the seabed beneath
+            if boxes:  # first: early z spares the seabed beneath
+                self._set_tile_depth(self.seabed_fbo, n_tiles, 0.0)
+                self.object_vao.render(moderngl.TRIANGLES)
+                self._set_tile_depth(self.seabed_fbo, n_tiles, 1.0)
+            self._render(self.silted_vaos[baked])
             self._draw_tiles(self.seabed_vaos[baked], tiles)
-            # multisampling only inside the boxes where objects' painted parts project (an object
-            # draws only into its own box, so every sample drawn lies in a cleared box)
-            boxes = self._painted_boxes(T_view_sps)
-            if boxes:
-                self.scene_fbo.use()
-                for box in boxes:
-                    self.scene_fbo.scissor = box
-                    self.scene_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=box)
-                self.scene_fbo.scissor = None
+            if n_tiles:
+                # multisampled in the edge tiles: the depth there opens to the far plane, and
+                # stays at the near plane elsewhere, so that the objects draw nothing there
+                self._set_tile_depth(self.scene_fbo, n_tiles, 1.0)
                 self.object_vao.render(moderngl.TRIANGLES)
             ctx.disable(moderngl.DEPTH_TEST)
             self.resolve_fbo.use()  # no scissor: the blit below copies the whole image
             ctx.copy_framebuffer(self.resolve_fbo, self.seabed_fbo)
-            if boxes:
+            if n_tiles:
                 self.resolve_fbo.use()
                 self.samples_tex.use(1)
                 self.seabed_tex.use(2)
-                for box in boxes:  # where boxes overlap, the resolve writes the same twice
-                    self.resolve_fbo.scissor = box
-                    self.resolve_vao.render(moderngl.TRIANGLES, vertices=3)
-                self.resolve_fbo.scissor = None
+                self.samples_depth.use(SAMPLE_DEPTH_UNIT)
+                # where boxes overlap, the resolve writes the same twice
+                self.resolve_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=n_tiles)
+                ctx.enable(moderngl.DEPTH_TEST)
+                self._set_tile_depth(self.scene_fbo, n_tiles, 0.0)  # closed again
+                ctx.disable(moderngl.DEPTH_TEST)
         else:
             self.scene_fbo.use()
             self.scene_fbo.clear(*self.water.veiling_light, 0.0, depth=1.0)
@@ -352,6 +382,39 @@ class GLRenderer:
         if "u_noise_offset" in self.post_prog:
             self.post_prog["u_noise_offset"] = noise_offset(self.seed, frame_index, camera_index)
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)
+
+    def _write_edge_tiles(self, T_view_sps: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> int:
+        """Put the view's edge tiles (``edge_tiles``), as rectangles clipped to the ``boxes``, in
+        the tile buffer; their number. The whole boxes where an edge reaches behind the camera or
+        projects unreasonably long (a few pixels from the camera centre)."""
+        c = self.camera
+        p = self.painted_edges @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]
+        front = p[..., 2] > NEAR
+        rects = self.whole_image
+        if not (front.any(axis=1) & ~front.all(axis=1)).any():
+            p = p[front.all(axis=1)]
+            x, y = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
+            uv = np.stack([c.fx * x + c.cx, c.fy * y + c.cy], -1) + 0.5
+            if np.linalg.norm(uv[:, 1] - uv[:, 0], axis=1).sum() < 100 * (c.width + c.height):
+                rects = edge_tiles(uv, c.width, c.height)  # window coordinates, as the boxes
+        b = np.array(boxes, np.float32)
+        lo = np.maximum(rects[:, None, :2], b[None, :, :2])
+        hi = np.minimum(rects[:, None, :2] + rects[:, None, 2:], b[None, :, :2] + b[None, :, 2:])
+        clipped = np.concatenate([lo, hi - lo], axis=2)[np.all(hi > lo, axis=2)]
+        self.tile_buffer.write(np.ascontiguousarray(clipped, np.float32).tobytes())
+        return len(clipped)
+
+    def _set_tile_depth(self, fbo: moderngl.Framebuffer, n_tiles: int, depth: float) -> None:
+        """Write window depth ``depth`` (0 near, 1 far) over the edge tiles of ``fbo``, colour
+        untouched: 0 keeps the depth-tested objects out of them, 1 lets anything in."""
+        fbo.color_mask = (False, False, False, False)
+        fbo.use()  # moderngl sets a framebuffer's masks when it is bound
+        self.tile_prog["u_depth"] = depth
+        self.ctx.depth_func = "1"
+        self.tile_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=n_tiles)
+        self.ctx.depth_func = "<"
+        fbo.color_mask = (True, True, True, True)
+        fbo.use()
 
     def _painted_boxes(self, T_view_sps: np.ndarray) -> list[tuple[int, int, int, int]]:
         """Window boxes (x, y, width, height), one per object in view, each holding its painted

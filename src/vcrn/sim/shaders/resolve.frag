@@ -1,9 +1,11 @@
-// Multisample resolve: the painted objects were drawn with SAMPLES samples per pixel (their z in
-// alpha, 0 where none), the seabed and textured parts once per pixel. A sample shows the object
-// where one covers it in front of the seabed's z at that pixel, else the seabed (or the veiling
-// light the seabed target was cleared to, where nothing was drawn); alpha gets the nearest shown
-// object sample's z, else the seabed's.
+// Multisample resolve in the edge tiles: the painted objects were drawn there with SAMPLES
+// samples per pixel (their z in alpha; a depth sample below the far plane, to which the tiles were
+// opened, marks a sample drawn in this view), the seabed and textured parts once per pixel. A
+// sample shows the object where one covers it in front of the seabed's z at that pixel, else the
+// seabed (or the veiling light the seabed target was cleared to, where nothing was drawn); alpha
+// gets the nearest shown object sample's z, else the seabed's.
 uniform sampler2DMS u_samples;
+uniform sampler2DMS u_sample_depth;
 uniform sampler2D u_seabed;
 out vec4 f_radiance;
 
@@ -16,7 +18,7 @@ void main() {
     float z = 1e30;
     for (int k = 0; k < SAMPLES; ++k) {
         vec4 t = texelFetch(u_samples, p, k);
-        bool front = t.a > 0.0 && t.a < ground_z;
+        bool front = texelFetch(u_sample_depth, p, k).r < 1.0 && t.a < ground_z;
         acc += front ? t.rgb : behind;
         z = front ? min(z, t.a) : z;
     }

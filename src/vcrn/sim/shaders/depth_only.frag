@@ -1,0 +1,3 @@
+// Depth only (tiles.vert's u_depth): drawn with the colour writes masked.
+void main() {
+}
