@@ -186,11 +186,12 @@ class GLRenderer:
         self.radiance_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)  # post.frag's blur filters it
         self.radiance_tex.repeat_x = self.radiance_tex.repeat_y = False
         if self.samples:
-            # seabed once per pixel; painted objects multisampled on their own; resolve.frag
-            # keeps the object samples in front of the seabed's z
+            # pass 1 into the radiance target; a copy of its edge tiles (what lies behind the
+            # painted objects there) for resolve.frag, which keeps the object samples in front
+            self.seabed_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
             self.seabed_tex = ctx.texture(size, 4, dtype="f4")
             self.seabed_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            self.seabed_fbo = ctx.framebuffer([self.seabed_tex], ctx.depth_renderbuffer(size))
+            self.copy_fbo = ctx.framebuffer([self.seabed_tex])
             # the multisampled depth is a texture: the resolve tells a sample drawn in this view
             # (nearer than the far plane) from one left from an earlier view
             self.samples_tex = ctx.texture(size, 4, samples=self.samples, dtype="f4")
@@ -207,9 +208,12 @@ class GLRenderer:
             # a view's edge tiles as instanced rectangles (clipped to the boxes): the depth marks
             # that keep the objects in or out of them, and the resolve
             self.tile_prog = self._program("tiles.vert", "depth_only.frag")
-            for prog in (self.tile_prog, self.resolve_prog):
+            self.copy_prog = self._program("tiles.vert", "copy.frag")
+            self.copy_prog["u_source"] = 1
+            for prog in (self.tile_prog, self.resolve_prog, self.copy_prog):
                 prog["u_window"] = size
-            self.resolve_prog["u_depth"] = 0.0
+            for prog in (self.resolve_prog, self.copy_prog):
+                prog["u_depth"] = 0.0
             self.whole_image = np.array([[0, 0, cam.width, cam.height]], np.float32)
             tiles = -(-cam.width // TILE_PX) * -(-cam.height // TILE_PX)
             # at most a rectangle per tile and box, a box per object
@@ -217,6 +221,7 @@ class GLRenderer:
             layout = [(self.tile_buffer, "4f/i", "a_rect")]
             self.tile_vao = ctx.vertex_array(self.tile_prog, layout)
             self.resolve_vao = ctx.vertex_array(self.resolve_prog, layout)
+            self.copy_vao = ctx.vertex_array(self.copy_prog, layout)
         else:
             self.scene_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
         self.post_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
@@ -358,9 +363,10 @@ class GLRenderer:
                 self._set_tile_depth(self.scene_fbo, n_tiles, 1.0)
                 self.object_vao.render(moderngl.TRIANGLES)
             ctx.disable(moderngl.DEPTH_TEST)
-            self.resolve_fbo.use()  # no scissor: the blit below copies the whole image
-            ctx.copy_framebuffer(self.resolve_fbo, self.seabed_fbo)
             if n_tiles:
+                self.copy_fbo.use()
+                self.radiance_tex.use(1)
+                self.copy_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=n_tiles)
                 self.resolve_fbo.use()
                 self.samples_tex.use(1)
                 self.seabed_tex.use(2)
