@@ -20,6 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from machine import describe
 
 from vcrn.datasets import StereoDataset, open_dataset
 from vcrn.odometry import StereoOdometry
@@ -67,6 +68,7 @@ def main() -> None:
     parser.add_argument("--mission", type=Path, help="also time this ASL mission folder")
     args = parser.parse_args()
     cv2.setNumThreads(1)
+    print(f"machine: {describe()}")
     if KITTI.is_dir():
         bench("KITTI 06 excerpt", open_dataset(KITTI), args.frames)
     else:

@@ -19,6 +19,7 @@ import argparse
 import time
 
 import numpy as np
+from machine import describe
 
 from vcrn.camera import StereoCamera
 from vcrn.geometry import make_T
@@ -57,6 +58,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1, help="runs per configuration")
     parser.add_argument("--raycast", action="store_true", help="also time the ray-cast fallback (slow)")
     args = parser.parse_args()
+    print(f"machine: {describe()}")
     t0 = time.perf_counter()
     scene = build_scene(0)
     print(f"build_scene: {1000 * (time.perf_counter() - t0):.0f} ms")
@@ -70,12 +72,16 @@ def main() -> None:
     ]
     if args.raycast:
         configs.append(("raycast", "coastal", False))
+    named = False
     for backend, water, antialias in configs:
         walls = []
         for _ in range(max(args.repeat, 1)):
             t0 = time.perf_counter()
             renderer = make_renderer(scene, camera, water=water, backend=backend, antialias=antialias)
             setup = 1000 * (time.perf_counter() - t0)
+            if backend == "gl" and not named:
+                print(f"GL renderer: {renderer.ctx.info['GL_RENDERER']}")
+                named = True
             frames = path if backend == "gl" else path[:3]
             wall, cpu = time_pairs(renderer, frames)
             renderer.close()
