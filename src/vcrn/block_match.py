@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+BATCH = 128  # points whose costs are computed together: the SIMD lanes, and buffers that fit the cache
+
 
 def block_match_rows(
     left: np.ndarray,
@@ -72,51 +74,53 @@ def block_match_rows(
 
 
 @njit(cache=True)
-def _window_cost(left, right, y_left, x_left, y_right, x_right, half) -> float:
-    """``n * sum(D^2) - sum(D)^2`` of the left and right squares of half-size ``half``."""
-    s = np.int32(0)
-    s2 = np.int32(0)
-    for r in range(-half, half + 1):
-        for c in range(-half, half + 1):
-            diff = np.int32(left[y_left + r, x_left + c]) - np.int32(right[y_right + r, x_right + c])
-            s += diff
-            s2 += diff * diff
-    n = (2 * half + 1) * (2 * half + 1)
-    return float(np.int64(n) * s2 - np.int64(s) * s)
+def _gather(image, y0, x0, out, count) -> None:
+    """``out[r, c, j] = image[y0[j] + r, x0[j] + c]`` for the first ``count`` points: each
+    point's window, the point index innermost (the SIMD lanes of ``_shift_costs``)."""
+    rows, cols = out.shape[0], out.shape[1]
+    for r in range(rows):
+        for c in range(cols):
+            lane = out[r, c]
+            for j in range(count):
+                lane[j] = image[y0[j] + r, x0[j] + c]
 
 
 @njit(cache=True)
-def _shift_costs(left_patch, right_strip, row, col, half, out, s, s2) -> None:
-    """``out[k]``: cost of the left square centred at (``row``, ``col``) of the patch against
-    the right square ``k`` columns further in the strip. The accumulators run over all
-    ``len(s)`` shifts (a multiple of 8, so the shift loop is one SIMD vector)."""
-    s[:] = 0
-    s2[:] = 0
-    for r in range(row - half, row + half + 1):
-        for c in range(col - half, col + half + 1):
-            value = left_patch[r, c]
-            for k in range(len(s)):
-                diff = value - right_strip[r, c + k]
-                s[k] += diff
-                s2[k] += diff * diff
+def _shift_costs(left_windows, right_windows, count, row, col, half, row_offset, out, s, s2) -> None:
+    """``out[k, j]``: cost of point j's left square centred at (``row``, ``col``) of its window
+    against the right square ``k`` columns and ``row_offset`` rows further, for every shift k.
+    The right windows start a row above the left ones. Slices, not ``a[j0 + j]``: numba's
+    negative-index wraparound on an offset index turns the lane loop into gathers."""
     n = (2 * half + 1) * (2 * half + 1)
-    for k in range(len(out)):
-        out[k] = float(np.int64(n) * s2[k] - np.int64(s[k]) * s[k])
+    for k in range(out.shape[0]):
+        s[:] = 0
+        s2[:] = 0
+        for r in range(row - half, row + half + 1):
+            for c in range(col - half, col + half + 1):
+                a = left_windows[r, c, :count]
+                b = right_windows[r + 1 + row_offset, c + k, :count]
+                for j in range(count):
+                    diff = a[j] - b[j]
+                    s[j] += diff
+                    s2[j] += diff * diff
+        costs = out[k]
+        for j in range(count):
+            costs[j] = np.int64(n) * s2[j] - np.int64(s[j]) * s[j]
 
 
 @njit(cache=True)
-def _parabola(costs, k: int):
-    """Integer argmin of ``costs[k]``, its sub-pixel offset and whether the minimum is interior."""
-    count = costs.shape[1]
+def _parabola(costs, j: int):
+    """Integer argmin of ``costs[:, j]``, its sub-pixel offset and whether the minimum is interior."""
+    count = costs.shape[0]
     best = 0
     for i in range(1, count):
-        if costs[k, i] < costs[k, best]:
+        if costs[i, j] < costs[best, j]:
             best = i
     inside = 0 < best < count - 1
     b = min(max(best, 1), count - 2)
-    denom = costs[k, b - 1] - 2.0 * costs[k, b] + costs[k, b + 1]
+    denom = costs[b - 1, j] - 2.0 * costs[b, j] + costs[b + 1, j]
     inside = inside and denom > 0
-    sub = 0.5 * (costs[k, b - 1] - costs[k, b + 1]) / denom if inside else 0.0
+    sub = 0.5 * (costs[b - 1, j] - costs[b + 1, j]) / denom if inside else 0.0
     return best, sub, inside
 
 
@@ -134,51 +138,54 @@ def _match_kernel(
     max_side_disagreement,
     max_side_slope,
 ):
-    """Right-image column of the match, vertical offset and acceptance of each point."""
+    """Right-image column of the match, vertical offset and acceptance of each point.
+
+    Points go in batches of ``BATCH``: their windows are copied into the batch buffers (small
+    enough for the cache) and every window cost is computed for the whole batch at once."""
     m = len(xi)
     shifts = 2 * radius + 1
-    costs = np.empty((5, shifts))
+    h = max(half_main, side_offset + half_side)
+    size = 2 * h + 1
+    left_windows = np.empty((size, size, BATCH), np.int32)
+    right_windows = np.empty((size + 2, size + shifts - 1, BATCH), np.int32)  # a row more each side
+    # per shift: the main window, the four side windows, the main window a row up and a row down
+    costs = np.empty((7, shifts, BATCH))
+    s = np.empty(BATCH, np.int32)
+    s2 = np.empty(BATCH, np.int32)
     x_match = np.empty(m)
     dy = np.empty(m)
     ok = np.empty(m, np.bool_)
     side = np.empty(4)
-    padded = (shifts + 7) // 8 * 8
-    sum_d = np.empty(padded, np.int32)
-    sum_d2 = np.empty(padded, np.int32)
-    h = max(half_main, side_offset + half_side)
-    left_patch = np.empty((2 * h + 1, 2 * h + 1), np.int32)
-    right_strip = np.zeros((2 * h + 1, 2 * h + padded), np.int32)
-    width = right.shape[1]
-    for p in range(m):
-        y, x, x0 = yi[p], xi[p], xr[p] - radius
-        # the padding shifts past the image edge read zeros; their costs are never used
-        inside = min(2 * h + padded, width - (x0 - h))
-        for r in range(2 * h + 1):
-            for c in range(2 * h + 1):
-                left_patch[r, c] = left[y - h + r, x - h + c]
-            for c in range(inside):
-                right_strip[r, c] = right[y - h + r, x0 - h + c]
-            right_strip[r, inside:] = 0
-        _shift_costs(left_patch, right_strip, h, h, half_main, costs[0], sum_d, sum_d2)
-        _shift_costs(left_patch, right_strip, h, h - side_offset, half_side, costs[1], sum_d, sum_d2)
-        _shift_costs(left_patch, right_strip, h, h + side_offset, half_side, costs[2], sum_d, sum_d2)
-        _shift_costs(left_patch, right_strip, h - side_offset, h, half_side, costs[3], sum_d, sum_d2)
-        _shift_costs(left_patch, right_strip, h + side_offset, h, half_side, costs[4], sum_d, sum_d2)
-        best, sub, agree = _parabola(costs, 0)
-        for j in range(1, 5):
-            b, s, inside = _parabola(costs, j)
-            agree = agree and inside
-            side[j - 1] = b + s - best - sub
-        # on a slanted surface opposite sides differ symmetrically; at a depth edge one side jumps
-        for a, b in ((side[0], side[1]), (side[2], side[3])):
-            agree = agree and abs(0.5 * (a + b)) <= max_side_disagreement
-            agree = agree and max(abs(a), abs(b)) <= max_side_slope
-        # vertical offset: the main window's cost one row up and one row down at the best shift
-        up = _window_cost(left, right, y, x, y - 1, x0 + best, half_main)
-        down = _window_cost(left, right, y, x, y + 1, x0 + best, half_main)
-        denom = up - 2.0 * costs[0, best] + down
-        v_ok = denom > 0
-        dy[p] = 0.5 * (up - down) / denom if v_ok else 0.0
-        x_match[p] = x0 + best + sub
-        ok[p] = agree and v_ok
+    for j0 in range(0, m, BATCH):
+        count = min(BATCH, m - j0)
+        y0 = yi[j0 : j0 + count] - h
+        x0 = xr[j0 : j0 + count] - radius - h
+        _gather(left, y0, xi[j0 : j0 + count] - h, left_windows, count)
+        _gather(right, y0 - 1, x0, right_windows, count)
+        _shift_costs(left_windows, right_windows, count, h, h, half_main, 0, costs[0], s, s2)
+        _shift_costs(left_windows, right_windows, count, h, h - side_offset, half_side, 0, costs[1], s, s2)
+        _shift_costs(left_windows, right_windows, count, h, h + side_offset, half_side, 0, costs[2], s, s2)
+        _shift_costs(left_windows, right_windows, count, h - side_offset, h, half_side, 0, costs[3], s, s2)
+        _shift_costs(left_windows, right_windows, count, h + side_offset, h, half_side, 0, costs[4], s, s2)
+        _shift_costs(left_windows, right_windows, count, h, h, half_main, -1, costs[5], s, s2)
+        _shift_costs(left_windows, right_windows, count, h, h, half_main, 1, costs[6], s, s2)
+        for j in range(count):
+            best, sub, agree = _parabola(costs[0], j)
+            for i in range(1, 5):
+                b, sb, inside = _parabola(costs[i], j)
+                agree = agree and inside
+                side[i - 1] = b + sb - best - sub
+            # on a slanted surface opposite sides differ symmetrically; at a depth edge one side jumps
+            for a, b in ((side[0], side[1]), (side[2], side[3])):
+                agree = agree and abs(0.5 * (a + b)) <= max_side_disagreement
+                agree = agree and max(abs(a), abs(b)) <= max_side_slope
+            # vertical offset: a parabola through the main window's cost a row up, at, and a row
+            # down, at the best shift
+            up, down = costs[5, best, j], costs[6, best, j]
+            denom = up - 2.0 * costs[0, best, j] + down
+            v_ok = denom > 0
+            p = j0 + j
+            dy[p] = 0.5 * (up - down) / denom if v_ok else 0.0
+            x_match[p] = xr[p] - radius + best + sub
+            ok[p] = agree and v_ok
     return x_match, dy, ok
