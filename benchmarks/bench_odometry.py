@@ -35,19 +35,18 @@ def bench(name: str, dataset: StereoDataset, frames: int) -> None:
     pairs = [dataset[i] for i in range(n)]
     decode_ms = (time.perf_counter() - t0) * 1000 / n
     orb = cv2.ORB_create(nfeatures=2000)
-    floor_cpu, floor_wall = [], []
+    warm_up = StereoOdometry(dataset.camera)  # compiles or loads the numba kernels
+    for f in pairs[:2]:
+        warm_up.process(f.index, f.timestamp, f.left, f.right)
+    vo = StereoOdometry(dataset.camera)
+    floor_cpu, floor_wall, vo_cpu, vo_wall = [], [], [], []
+    # the floor and the VO alternate pair by pair, so that both see the machine at the same speed
     for f in pairs:
         t, c = time.perf_counter(), time.process_time()
         orb.detectAndCompute(f.left, None)
         orb.detectAndCompute(f.right, None)
         floor_wall.append((time.perf_counter() - t) * 1000)
         floor_cpu.append((time.process_time() - c) * 1000)
-    warm_up = StereoOdometry(dataset.camera)  # compiles or loads the numba kernels
-    for f in pairs[:2]:
-        warm_up.process(f.index, f.timestamp, f.left, f.right)
-    vo = StereoOdometry(dataset.camera)
-    vo_cpu, vo_wall = [], []
-    for f in pairs:
         t, c = time.perf_counter(), time.process_time()
         vo.process(f.index, f.timestamp, f.left, f.right)
         vo_wall.append((time.perf_counter() - t) * 1000)
