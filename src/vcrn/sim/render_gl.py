@@ -5,7 +5,7 @@ Pass 1 draws the objects (flat-shaded, painted) and the visible seabed tiles (te
 attenuated in the fragment shader, into a float radiance target plus a linear z-depth target.
 With multisampling, the painted objects are multisampled only in the tiles near their edges
 (``edge_tiles.py``: elsewhere all samples of a pixel agree) and drawn once per pixel in pass 1
-everywhere else; ``shaders/resolve.frag`` combines the two. Pass 2 (``shaders/post.frag``)
+everywhere else; ``shaders/resolve.frag`` combines the two in place. Pass 2 (``shaders/post.frag``)
 applies blur, vignetting, sensor noise and gamma into an 8-bit target. No mipmaps; without
 multisampling the ray-cast backend reproduces this sampling (the baked albedo differs from the
 direct one by its bilinear resampling, under a grey level).
@@ -13,6 +13,9 @@ direct one by its bilinear resampling, under a grey level).
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -49,6 +52,19 @@ def projection_matrix(camera: StereoCamera, near: float = NEAR, far: float = FAR
             [0.0, 0.0, 1.0, 0.0],
         ]
     )
+
+
+def texture_barrier() -> Callable[[], None]:
+    """``glTextureBarrier`` of the current context (GL 4.5 core; moderngl does not wrap it): after
+    it, a draw may read the texel of a texture it renders into, where each texel is written at
+    most once, by the fragment that read it."""
+    egl = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    address = egl.eglGetProcAddress(b"glTextureBarrier")
+    if not address:
+        raise RuntimeError("this GL driver has no glTextureBarrier")
+    return ctypes.CFUNCTYPE(None)(address)
 
 
 def _mat(M: np.ndarray) -> bytes:
@@ -186,12 +202,9 @@ class GLRenderer:
         self.radiance_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)  # post.frag's blur filters it
         self.radiance_tex.repeat_x = self.radiance_tex.repeat_y = False
         if self.samples:
-            # pass 1 into the radiance target; a copy of its edge tiles (what lies behind the
-            # painted objects there) for resolve.frag, which keeps the object samples in front
+            # pass 1 into the radiance target, which resolve.frag then reads (what lies behind the
+            # painted objects in the edge tiles) and overwrites there, each pixel once
             self.seabed_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
-            self.seabed_tex = ctx.texture(size, 4, dtype="f4")
-            self.seabed_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            self.copy_fbo = ctx.framebuffer([self.seabed_tex])
             # the multisampled depth is a texture: the resolve tells a sample drawn in this view
             # (nearer than the far plane) from one left from an earlier view
             self.samples_tex = ctx.texture(size, 4, samples=self.samples, dtype="f4")
@@ -205,23 +218,19 @@ class GLRenderer:
             self.resolve_prog["u_seabed"] = 2
             self.resolve_prog["u_sample_depth"] = SAMPLE_DEPTH_UNIT
             self.resolve_fbo = ctx.framebuffer([self.radiance_tex])
-            # a view's edge tiles as instanced rectangles (clipped to the boxes): the depth marks
-            # that keep the objects in or out of them, and the resolve
+            # a view's edge tiles as disjoint instanced rectangles: the depth marks that keep the
+            # objects in or out of them, and the resolve
             self.tile_prog = self._program("tiles.vert", "depth_only.frag")
-            self.copy_prog = self._program("tiles.vert", "copy.frag")
-            self.copy_prog["u_source"] = 1
-            for prog in (self.tile_prog, self.resolve_prog, self.copy_prog):
+            for prog in (self.tile_prog, self.resolve_prog):
                 prog["u_window"] = size
-            for prog in (self.resolve_prog, self.copy_prog):
-                prog["u_depth"] = 0.0
+            self.resolve_prog["u_depth"] = 0.0
             self.whole_image = np.array([[0, 0, cam.width, cam.height]], np.float32)
             tiles = -(-cam.width // TILE_PX) * -(-cam.height // TILE_PX)
-            # at most a rectangle per tile and box, a box per object
-            self.tile_buffer = ctx.buffer(reserve=tiles * max(len(scene.objects), 1) * 16)
+            self.tile_buffer = ctx.buffer(reserve=tiles * 16)  # at most a rectangle per tile
             layout = [(self.tile_buffer, "4f/i", "a_rect")]
             self.tile_vao = ctx.vertex_array(self.tile_prog, layout)
             self.resolve_vao = ctx.vertex_array(self.resolve_prog, layout)
-            self.copy_vao = ctx.vertex_array(self.copy_prog, layout)
+            self._texture_barrier = texture_barrier()
         else:
             self.scene_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
         self.post_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
@@ -364,14 +373,13 @@ class GLRenderer:
                 self.object_vao.render(moderngl.TRIANGLES)
             ctx.disable(moderngl.DEPTH_TEST)
             if n_tiles:
-                self.copy_fbo.use()
-                self.radiance_tex.use(1)
-                self.copy_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=n_tiles)
                 self.resolve_fbo.use()
                 self.samples_tex.use(1)
-                self.seabed_tex.use(2)
+                self.radiance_tex.use(2)
                 self.samples_depth.use(SAMPLE_DEPTH_UNIT)
-                # where boxes overlap, the resolve writes the same twice
+                # the resolve reads the pixel it writes (defined: the rectangles are disjoint),
+                # after pass 1's writes are made visible to texture fetches
+                self._texture_barrier()
                 self.resolve_vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=n_tiles)
                 ctx.enable(moderngl.DEPTH_TEST)
                 self._set_tile_depth(self.scene_fbo, n_tiles, 0.0)  # closed again
@@ -390,9 +398,9 @@ class GLRenderer:
         self.post_vao.render(moderngl.TRIANGLES, vertices=3)
 
     def _write_edge_tiles(self, T_view_sps: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> int:
-        """Put the view's edge tiles (``edge_tiles``), as rectangles clipped to the ``boxes``, in
-        the tile buffer; their number. The whole boxes where an edge reaches behind the camera or
-        projects unreasonably long (a few pixels from the camera centre)."""
+        """Put the view's edge tiles (``edge_tiles``), disjoint rectangles clipped to the box around
+        the ``boxes``, in the tile buffer; their number. That whole box where an edge reaches
+        behind the camera or projects unreasonably long (a few pixels from the camera centre)."""
         c = self.camera
         p = self.painted_edges @ T_view_sps[:3, :3].T + T_view_sps[:3, 3]
         front = p[..., 2] > NEAR
@@ -404,9 +412,9 @@ class GLRenderer:
             if np.linalg.norm(uv[:, 1] - uv[:, 0], axis=1).sum() < 100 * (c.width + c.height):
                 rects = edge_tiles(uv, c.width, c.height)  # window coordinates, as the boxes
         b = np.array(boxes, np.float32)
-        lo = np.maximum(rects[:, None, :2], b[None, :, :2])
-        hi = np.minimum(rects[:, None, :2] + rects[:, None, 2:], b[None, :, :2] + b[None, :, 2:])
-        clipped = np.concatenate([lo, hi - lo], axis=2)[np.all(hi > lo, axis=2)]
+        lo = np.maximum(rects[:, :2], b[:, :2].min(axis=0))
+        hi = np.minimum(rects[:, :2] + rects[:, 2:], (b[:, :2] + b[:, 2:]).max(axis=0))
+        clipped = np.hstack([lo, hi - lo])[np.all(hi > lo, axis=1)]
         self.tile_buffer.write(np.ascontiguousarray(clipped, np.float32).tobytes())
         return len(clipped)
 

@@ -1,6 +1,8 @@
 // Multisample resolve in the edge tiles: the painted objects were drawn there with SAMPLES
 // samples per pixel (their z in alpha; a depth sample below the far plane, to which the tiles were
-// opened, marks a sample drawn in this view), the seabed and textured parts once per pixel. A
+// opened, marks a sample drawn in this view), the seabed and textured parts once per pixel into
+// u_seabed, the radiance target this pass writes: each fragment reads its own pixel before it
+// overwrites it (the tiles are disjoint, and render_gl.py puts a texture barrier before). A
 // sample shows the object where one covers it in front of the seabed's z at that pixel, else the
 // seabed (or the veiling light the seabed target was cleared to, where nothing was drawn); alpha
 // gets the nearest shown object sample's z, else the seabed's.
