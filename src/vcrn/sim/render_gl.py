@@ -234,6 +234,10 @@ class GLRenderer:
         else:
             self.scene_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
         self.post_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
+        # read-back buffers, reused: fresh ones of these sizes come from the kernel as new pages
+        # every frame, and clearing those cost a few ms per pair
+        self._rgba = np.empty((cam.height, cam.width, 4), np.uint8)
+        self._rgbz = np.empty((cam.height, cam.width, 4), np.float32)
         self.post_vao = ctx.vertex_array(self.post_prog, [])
         self.projection = projection_matrix(cam)
         self._set_constant_uniforms()
@@ -465,15 +469,13 @@ class GLRenderer:
             vao.render(moderngl.TRIANGLES, vertices=int(self.tile_count[k]), first=int(self.tile_first[k]))
 
     def _read_colour(self) -> np.ndarray:
-        c = self.camera
         # RGBA then RGB by OpenCV: the driver's own RGBA -> RGB packing costs four times as much
-        rgba = np.frombuffer(self.post_fbo.read(components=4), dtype=np.uint8).reshape(c.height, c.width, 4)
-        return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
+        self.post_fbo.read_into(self._rgba, components=4)
+        return cv2.cvtColor(self._rgba, cv2.COLOR_RGBA2RGB)
 
     def render(self, T_sps_cam: np.ndarray, frame_index: int = 0) -> StereoRender:
         """Render the left and right images and the left z-depth."""
         T_sps_cam = check_pose(T_sps_cam)
-        c = self.camera
         T_sps_right = T_sps_cam @ self.T_left_right
         with self.ctx:  # make this renderer's context current: several may live in one process
             for t, unit in self._bound_textures:  # the bake pass and the scene programs read them
@@ -481,8 +483,8 @@ class GLRenderer:
             baked = self._bake_views([T_sps_cam, T_sps_right])
             self._draw(T_sps_cam, T_sps_cam, 0, frame_index, baked)
             left = self._read_colour()
-            rgbz = np.frombuffer(self.radiance_tex.read(), dtype=np.float32)
-            depth = rgbz.reshape(c.height, c.width, 4)[..., 3].copy()
+            self.radiance_tex.read_into(self._rgbz)
+            depth = self._rgbz[..., 3].copy()
             depth[depth <= 0] = np.inf  # nothing drawn there
             self._draw(T_sps_right, T_sps_cam, 1, frame_index, baked)
             right = self._read_colour()
