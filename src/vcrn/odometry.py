@@ -77,7 +77,8 @@ class OdometryConfig:
     max_relative_depth_sigma: float = 0.01
     landmark_max_age: int = 3
     temporal_window_px: int = 11
-    klt_levels: int = 2  # KLT pyramid levels: landmarks' subpixel refinement, keypoints without depth
+    klt_levels: int = 2  # KLT pyramid levels for the keypoints without depth
+    klt_refine_levels: int = 0  # and for the landmarks' subpixel refinement: it starts within a few px
     max_bearings: int = 600  # about this many, one per grid cell over the image
     bearing_round_trip_px: float = 0.5  # how far a track followed back may land from its start
     bearing_sigma_px: float = 0.15  # their epipolar residual's sigma at pyramid level 0
@@ -380,27 +381,23 @@ class StereoOdometry:
         self, left: np.ndarray, lm: np.ndarray, feats: StereoFeatures, ft: np.ndarray, T_cam_w: np.ndarray
     ) -> tuple[np.ndarray, Bearings | None]:
         """The matched landmarks' refined positions (``_subpixel_tracks``) and the bearings
-        (``_bearing_tracks``), both followed forward by one KLT call: it builds the two images'
-        pyramids once."""
+        (``_bearing_tracks``), followed forward by KLT. The refinement starts at the ORB corner,
+        a few pixels at most from its answer, so it needs no pyramid: at level 0 alone it costs
+        under half as much (sim survey 3.6 -> 1.4 ms), and its poses are no worse."""
         uv = feats.keypoints[ft].copy()
         if self.prev_left is None:
             return uv, None
         recent, from_sub, guess_sub = self._subpixel_tracks(lm, uv)
         rows, from_b, guess_b = self._bearing_tracks(T_cam_w)
-        to, found = self._klt(
-            self.prev_left,
-            left,
-            np.concatenate([from_sub, from_b]),
-            np.concatenate([guess_sub, guess_b]),
-            self.config.klt_levels,
-        )
-        n = len(recent)
+        c = self.config
+        to_sub, found_sub = self._klt(self.prev_left, left, from_sub, guess_sub, c.klt_refine_levels)
+        to_b, found_b = self._klt(self.prev_left, left, from_b, guess_b, c.klt_levels)
         limit = 1.0 + self.frontend.level_scale[feats.octaves[ft[recent]]]
-        ok = found[:n] & (np.linalg.norm(to[:n] - uv[recent], axis=1) <= limit)
-        uv[recent[ok]] = to[:n][ok]
+        ok = found_sub & (np.linalg.norm(to_sub - uv[recent], axis=1) <= limit)
+        uv[recent[ok]] = to_sub[ok]
         if rows is None:
             return uv, None
-        return uv, self._checked_bearings(left, rows, from_b, guess_b, to[n:], found[n:])
+        return uv, self._checked_bearings(left, rows, from_b, guess_b, to_b, found_b)
 
     def _subpixel_tracks(self, lm: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Which matched landmarks (rows of ``uv``) KLT refines, from their last observation to
