@@ -164,7 +164,8 @@ def test_too_few_inliers_is_reported_not_hidden():
 
 
 def test_kitti_excerpt_accuracy():
-    """Issue targets: ATE <= 5 cm and RPE <= 0.60 % (3.13 cm and 0.598 % with RANSAC skipped where
+    """Issue targets: ATE <= 5 cm and RPE <= 0.60 % (2.90 cm and 0.596 % with the landmarks' KLT
+    refinement at pyramid level 0; 3.13 cm and 0.598 % with RANSAC skipped where
     the prediction fits and the coarse stereo search bounded by the previous pair; 2.67 cm and
     0.592 % before; 3.33 cm and 0.728 % before keypoints without stereo depth added epipolar
     residuals)."""
