@@ -10,7 +10,10 @@ newly seen ground, so the cost per pair grows with the step.
 Prints wall and process-CPU milliseconds per pair for each configuration (the GL backend runs on
 llvmpipe threads, so CPU time above wall time means it used more than one core). ``--repeat N``
 times each configuration N times, each with a fresh renderer (an empty atlas), and adds the
-median over the runs: a shared machine's speed changes from one run to the next.
+median over the runs: a shared machine's speed changes from one run to the next. Beside each
+configuration, the median of a fixed job run after every pair (``machine.reference_ms``, ORB on a
+fixed image) says how fast the machine ran meanwhile, so figures from different runs can be
+compared.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import argparse
 import time
 
 import numpy as np
-from machine import describe
+from machine import describe, reference_ms
 
 from vcrn.camera import StereoCamera
 from vcrn.geometry import make_T
@@ -38,17 +41,18 @@ def poses(scene, n: int, step: float = 0.5) -> list[np.ndarray]:
     return [make_T(R, (x, y, zz)) for x, y, zz in zip(xs, ys, z, strict=True)]
 
 
-def time_pairs(renderer, path: list[np.ndarray]) -> tuple[float, float]:
-    """Median wall and mean CPU milliseconds per stereo pair (after one warm-up render)."""
+def time_pairs(renderer, path: list[np.ndarray]) -> tuple[float, float, float]:
+    """Median wall and mean CPU milliseconds per stereo pair (after one warm-up render), and the
+    median of the machine's reference job (``machine.reference_ms``) run after each pair."""
     renderer.render(path[0], 0)
-    walls = []
-    cpu0 = time.process_time()
+    walls, cpu, references = [], 0.0, []
     for k, T in enumerate(path):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         renderer.render(T, k)
         walls.append(time.perf_counter() - t0)
-    cpu = (time.process_time() - cpu0) / len(path)
-    return 1000 * float(np.median(walls)), 1000 * cpu
+        cpu += time.process_time() - c0
+        references.append(reference_ms())
+    return 1000 * float(np.median(walls)), 1000 * cpu / len(path), float(np.median(references))
 
 
 def main() -> None:
@@ -83,12 +87,13 @@ def main() -> None:
                 print(f"GL renderer: {renderer.ctx.info['GL_RENDERER']}")
                 named = True
             frames = path if backend == "gl" else path[:3]
-            wall, cpu = time_pairs(renderer, frames)
+            wall, cpu, reference = time_pairs(renderer, frames)
             renderer.close()
             walls.append(wall)
             print(
                 f"{backend:8s} water={water:8s} antialias={antialias!s:5s} setup {setup:6.0f} ms   "
-                f"per stereo pair: {wall:6.1f} ms wall (median), {cpu:6.1f} ms CPU (mean)"
+                f"per stereo pair: {wall:6.1f} ms wall (median), {cpu:6.1f} ms CPU (mean); "
+                f"machine reference {reference:5.1f} ms"
             )
         if len(walls) > 1:
             print(f"{'':8s} median over {len(walls)} runs: {np.median(walls):6.1f} ms wall per pair")
