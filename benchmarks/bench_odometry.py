@@ -22,11 +22,24 @@ import cv2
 import numpy as np
 from machine import describe
 
-from vcrn.datasets import StereoDataset, open_dataset
+from vcrn.datasets import StereoDataset, StereoFrame, open_dataset
 from vcrn.odometry import StereoOdometry
 from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
 
 KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti-odometry-06-0000-0050"
+
+
+def floor(orb: cv2.ORB, frame: StereoFrame) -> None:
+    """The floor's work for one pair: ORB-2000 ``detectAndCompute`` on both images."""
+    orb.detectAndCompute(frame.left, None)
+    orb.detectAndCompute(frame.right, None)
+
+
+def warm_up(dataset: StereoDataset, frames: list[StereoFrame]) -> None:
+    """Compile or load the numba kernels (the first two positions reach all of them)."""
+    vo = StereoOdometry(dataset.camera)
+    for f in frames[:2]:
+        vo.process(f.index, f.timestamp, f.left, f.right)
 
 
 def bench(name: str, dataset: StereoDataset, frames: int) -> None:
@@ -35,16 +48,13 @@ def bench(name: str, dataset: StereoDataset, frames: int) -> None:
     pairs = [dataset[i] for i in range(n)]
     decode_ms = (time.perf_counter() - t0) * 1000 / n
     orb = cv2.ORB_create(nfeatures=2000)
-    warm_up = StereoOdometry(dataset.camera)  # compiles or loads the numba kernels
-    for f in pairs[:2]:
-        warm_up.process(f.index, f.timestamp, f.left, f.right)
+    warm_up(dataset, pairs)
     vo = StereoOdometry(dataset.camera)
     floor_cpu, floor_wall, vo_cpu, vo_wall = [], [], [], []
     # the floor and the VO alternate pair by pair, so that both see the machine at the same speed
     for f in pairs:
         t, c = time.perf_counter(), time.process_time()
-        orb.detectAndCompute(f.left, None)
-        orb.detectAndCompute(f.right, None)
+        floor(orb, f)
         floor_wall.append((time.perf_counter() - t) * 1000)
         floor_cpu.append((time.process_time() - c) * 1000)
         t, c = time.perf_counter(), time.process_time()

@@ -23,13 +23,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from bench_odometry import KITTI, floor, warm_up
 
 from vcrn import metrics
 from vcrn.datasets import StereoDataset, open_dataset
 from vcrn.frontend import FrontendConfig
 from vcrn.odometry import OdometryConfig, StereoOdometry, run_odometry, trajectory_of
 
-KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti-odometry-06-0000-0050"
 RUNS = ("survey", "near", "far")
 
 
@@ -60,8 +60,8 @@ def timed(dataset: StereoDataset, configs: list[OdometryConfig], positions: int)
     orb = cv2.ORB_create(nfeatures=2000)
     runs = [StereoOdometry(dataset.camera, c) for c in configs]
     jobs = [lambda f, vo=vo: vo.process(f.index, f.timestamp, f.left, f.right) for vo in runs]
-    jobs.append(lambda f: (orb.detectAndCompute(f.left, None), orb.detectAndCompute(f.right, None)))
-    StereoOdometry(dataset.camera).process(0, 0.0, frames[0].left, frames[0].right)  # numba kernels
+    jobs.append(lambda f: floor(orb, f))
+    warm_up(dataset, frames)
     ms = np.zeros((len(frames), len(jobs)))
     for i, frame in enumerate(frames):
         for j in np.roll(np.arange(len(jobs)), -i):
