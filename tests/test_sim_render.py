@@ -13,6 +13,7 @@ from vcrn.sim import render_gl
 from vcrn.sim.albedo_atlas import SLOTS_PER_SIDE, TILE, AlbedoAtlas, ground_box
 from vcrn.sim.render import make_renderer, right_camera_in_left
 from vcrn.sim.scene import build_scene
+from vcrn.sim.water import NOISE_FIELD, noise_field, noise_offset, post_process, water_model
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # camera looking straight down, image x along SPS +x
 CAMERA = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
@@ -89,6 +90,47 @@ def test_deterministic_and_noise_seeded_by_seed_and_frame(scene):
         diff = np.abs(a.left.astype(int) - other.left.astype(int))
         assert 0.3 < diff.mean() < 8.0  # only the sensor noise differs
         assert np.array_equal(a.depth, other.depth)
+
+
+def sensor_effects_in_float64(water, radiance, camera, camera_index, seed, frame_index):
+    """water.py's definition of the sensor effects, step by step in float64 with a power per pixel."""
+    taps = water.blur_weights()
+    img = cv2.sepFilter2D(radiance, cv2.CV_64F, taps, taps, borderType=cv2.BORDER_REPLICATE)
+    xn = (np.arange(camera.width) - camera.cx) / camera.fx
+    yn = (np.arange(camera.height) - camera.cy) / camera.fy
+    img *= ((1.0 + xn[None, :] ** 2 + yn[:, None] ** 2) ** (-2.0 * water.vignetting))[..., None]
+    ox, oy = noise_offset(seed, frame_index, camera_index)
+    rows = (np.arange(camera.height) + oy) % NOISE_FIELD
+    cols = (np.arange(camera.width) + ox) % NOISE_FIELD
+    noise = noise_field(seed)[rows[:, None], cols[None, :]].astype(np.float64)
+    img += np.sqrt(water.read_noise**2 + water.shot_noise * np.maximum(img, 0.0)) * noise
+    return np.floor(255.0 * np.clip(img, 0.0, 1.0) ** (1.0 / 2.2) + 0.5).astype(np.uint8)
+
+
+@pytest.mark.parametrize("preset", ["none", "coastal", "turbid"])
+def test_sensor_effects_kernel_computes_their_definition(preset):
+    """The float32 kernel against float64: a level apart at most, where float32 rounding falls on
+    the other side of a quantisation step; a noise window that wraps round the field included."""
+    camera = StereoCamera.from_fov(320, 240, 70.0, 0.25)
+    rng = np.random.default_rng(3)
+    radiance = rng.uniform(-0.05, 1.1, (240, 320, 3)) * rng.uniform(0.0, 1.0, (240, 1, 1)) ** 2
+    water = water_model(preset)
+    for frame_index in range(3):
+        got = post_process(water, radiance, camera, 1, 7, frame_index)
+        want = sensor_effects_in_float64(water, radiance, camera, 1, 7, frame_index)
+        diff = np.abs(got.astype(int) - want.astype(int))
+        assert diff.max() <= 1
+        assert np.mean(diff > 0) < 1e-3
+    wrapping = [k for k in range(200) if max(noise_offset(7, k, 1)) > NOISE_FIELD - 320]
+    got = post_process(water, radiance, camera, 1, 7, wrapping[0])
+    want = sensor_effects_in_float64(water, radiance, camera, 1, 7, wrapping[0])
+    assert np.abs(got.astype(int) - want.astype(int)).max() <= 1
+
+
+def test_sensor_effects_refuse_a_radiance_of_another_size():
+    camera = StereoCamera.from_fov(320, 240, 70.0, 0.25)
+    with pytest.raises(ValueError, match="320x240"):
+        post_process(water_model("coastal"), np.zeros((240, 300, 3)), camera, 0, 0, 0)
 
 
 def _compare(scene, camera, water, poses):

@@ -5,8 +5,8 @@ Pass 1 draws the objects (flat-shaded, painted) and the visible seabed tiles (te
 attenuated in the fragment shader, into a float radiance target plus a linear z-depth target.
 With multisampling, the painted objects are multisampled only in the tiles near their edges
 (``edge_tiles.py``: elsewhere all samples of a pixel agree) and drawn once per pixel in pass 1
-everywhere else; ``shaders/resolve.frag`` combines the two in place. Pass 2 (``shaders/post.frag``)
-applies blur, vignetting, sensor noise and gamma into an 8-bit target. No mipmaps; without
+everywhere else; ``shaders/resolve.frag`` combines the two in place. The radiance is read back and
+``water.post_process`` applies blur, vignetting, sensor noise and gamma on the CPU. No mipmaps; without
 multisampling the ray-cast backend reproduces this sampling (the baked albedo differs from the
 direct one by its bilinear resampling, under a grey level).
 """
@@ -18,7 +18,6 @@ import ctypes.util
 from collections.abc import Callable
 from pathlib import Path
 
-import cv2
 import moderngl
 import numpy as np
 
@@ -29,12 +28,12 @@ from vcrn.sim.edge_tiles import TILE_PX, edge_tiles, feature_edges
 from vcrn.sim.render import StereoRender, check_pose
 from vcrn.sim.scene import Scene
 from vcrn.sim.texture import texture_stack
-from vcrn.sim.water import NOISE_FIELD, WaterModel, lamp_positions, noise_field, noise_offset
+from vcrn.sim.water import WaterModel, lamp_positions, post_process
 
 SHADERS = Path(__file__).parent / "shaders"
 NEAR = 0.05
 FAR = 300.0
-ATLAS_UNIT, NOISE_UNIT, SAMPLE_DEPTH_UNIT = 8, 9, 10  # texture units (the seabed's textures take 3-7)
+ATLAS_UNIT, SAMPLE_DEPTH_UNIT = 8, 9  # texture units (the seabed's textures take 3-7)
 SURFACES = ("seabed", "silted")  # the textured surfaces, each with a direct and a baked program
 
 
@@ -136,16 +135,6 @@ class GLRenderer:
             for on in (False, True)
         }
         self.object_prog = self._program("scene.vert", "scene.frag", lamps)
-        switches = (
-            ("BLUR", w.blur_sigma_px > 0),
-            ("VIGNETTING", w.vignetting > 0),
-            ("NOISE", w.read_noise > 0 or w.shot_noise > 0),
-        )
-        self.post_prog = self._program(
-            "post.vert",
-            "post.frag",
-            f"#define NOISE_FIELD {NOISE_FIELD}\n" + "".join(f"#define {n}\n" for n, on in switches if on),
-        )
         self._upload_textures()
 
         verts = scene.seabed_vertices().astype("f4")
@@ -199,8 +188,6 @@ class GLRenderer:
         )
         size = (cam.width, cam.height)
         self.radiance_tex = ctx.texture(size, 4, dtype="f4")  # rgb radiance, a z-depth
-        self.radiance_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)  # post.frag's blur filters it
-        self.radiance_tex.repeat_x = self.radiance_tex.repeat_y = False
         if self.samples:
             # pass 1 into the radiance target, which resolve.frag then reads (what lies behind the
             # painted objects in the edge tiles) and overwrites there, each pixel once
@@ -233,18 +220,15 @@ class GLRenderer:
             self._texture_barrier = texture_barrier()
         else:
             self.scene_fbo = ctx.framebuffer([self.radiance_tex], ctx.depth_renderbuffer(size))
-        self.post_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
-        # read-back buffers, reused: fresh ones of these sizes come from the kernel as new pages
+        # the read-back buffer, reused: a fresh one of this size comes from the kernel as new pages
         # every frame, and clearing those cost a few ms per pair
-        self._rgba = np.empty((cam.height, cam.width, 4), np.uint8)
         self._rgbz = np.empty((cam.height, cam.width, 4), np.float32)
-        self.post_vao = ctx.vertex_array(self.post_prog, [])
         self.projection = projection_matrix(cam)
         self._set_constant_uniforms()
 
     def _upload_textures(self) -> None:
-        """Upload the real textures, cell tables and noise lattices (units 3-7) and the sensor-noise
-        field; give every program its units, the atlas's included."""
+        """Upload the real textures, cell tables and noise lattices (units 3-7); give every program
+        its units, the atlas's included."""
         tex = self.scene.texture
         stack = texture_stack()
         layers = self.ctx.texture_array(
@@ -264,20 +248,14 @@ class GLRenderer:
         ]
         bound = [(name, t, unit) for unit, (name, t) in enumerate(textures, start=3)]
         bound.append(("u_atlas", self.atlas.texture, ATLAS_UNIT))
-        if "u_noise_field" in self.post_prog:
-            field = self.ctx.texture(
-                (NOISE_FIELD, NOISE_FIELD), 3, noise_field(self.seed).tobytes(), dtype="f2"
-            )
-            field.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            bound.append(("u_noise_field", field, NOISE_UNIT))
         for name, _, unit in bound:
-            for prog in [*self.surface_progs.values(), self.atlas.program, self.post_prog]:
+            for prog in [*self.surface_progs.values(), self.atlas.program]:
                 if name in prog:
                     prog[name] = unit
         self._bound_textures = [(t, unit) for _, t, unit in bound]
 
     def _set_constant_uniforms(self) -> None:
-        w, c = self.water, self.camera
+        w = self.water
         for sp in self._scene_programs():
             sp["u_sun"] = tuple(w.sun_unit)
             sp["u_ambient"] = w.ambient
@@ -287,20 +265,6 @@ class GLRenderer:
             sp["u_beta_d"] = w.attenuation
             sp["u_beta_b"] = w.backscatter
             sp["u_b_inf"] = w.veiling_light
-        taps = w.blur_weights()
-        if len(taps) != 3:  # post.frag's four bilinear fetches are exactly the 3-tap kernel
-            raise ValueError(f"post.frag blurs with 3 taps per axis, water.BLUR_RADIUS gives {len(taps)}")
-        post_values = {
-            "u_radiance": 1,
-            "u_intrinsics": (c.fx, c.fy, c.cx, c.cy),
-            "u_vignetting": w.vignetting,
-            "u_read_noise": w.read_noise,
-            "u_shot_noise": w.shot_noise,
-            "u_blur_offset": 2.0 * float(taps[0]),
-        }
-        for name, value in post_values.items():
-            if name in self.post_prog:  # the compiler drops uniforms a switched-off stage never reads
-                self.post_prog[name] = value
 
     def _visible_tiles(self, T_cam_sps: np.ndarray) -> np.ndarray:
         """Indices of seabed tiles whose bounding box may intersect the view frustum."""
@@ -342,9 +306,8 @@ class GLRenderer:
         boxes = [ground_box(T, self.camera, *self.slab) for T in views]
         return all(b is not None for b in boxes) and self.atlas.make_resident(boxes)
 
-    def _draw(
-        self, T_sps_view: np.ndarray, T_sps_cam: np.ndarray, camera_index: int, frame_index: int, baked: bool
-    ) -> None:
+    def _draw(self, T_sps_view: np.ndarray, T_sps_cam: np.ndarray, baked: bool) -> None:
+        """Draw one view's radiance and z-depth into the radiance target."""
         ctx = self.ctx
         T_view_sps = inv_T(T_sps_view)
         lamps = lamp_positions(self.water, T_sps_cam).astype("f4").tobytes()
@@ -395,11 +358,6 @@ class GLRenderer:
             self._render(self.silted_vaos[baked])
             self._draw_tiles(self.seabed_vaos[baked], tiles)
             ctx.disable(moderngl.DEPTH_TEST)
-        self.post_fbo.use()
-        self.radiance_tex.use(1)
-        if "u_noise_offset" in self.post_prog:
-            self.post_prog["u_noise_offset"] = noise_offset(self.seed, frame_index, camera_index)
-        self.post_vao.render(moderngl.TRIANGLES, vertices=3)
 
     def _write_edge_tiles(self, T_view_sps: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> int:
         """Put the view's edge tiles (``edge_tiles``), disjoint rectangles clipped to the box around
@@ -468,10 +426,13 @@ class GLRenderer:
         for k in tiles:
             vao.render(moderngl.TRIANGLES, vertices=int(self.tile_count[k]), first=int(self.tile_first[k]))
 
-    def _read_colour(self) -> np.ndarray:
-        # RGBA then RGB by OpenCV: the driver's own RGBA -> RGB packing costs four times as much
-        self.post_fbo.read_into(self._rgba, components=4)
-        return cv2.cvtColor(self._rgba, cv2.COLOR_RGBA2RGB)
+    def _view(
+        self, T_sps_view: np.ndarray, T_sps_cam: np.ndarray, camera_index: int, frame_index: int, baked: bool
+    ) -> np.ndarray:
+        """One view's image; its radiance and z-depth stay in ``_rgbz`` until the next view."""
+        self._draw(T_sps_view, T_sps_cam, baked)
+        self.radiance_tex.read_into(self._rgbz)
+        return post_process(self.water, self._rgbz, self.camera, camera_index, self.seed, frame_index)
 
     def render(self, T_sps_cam: np.ndarray, frame_index: int = 0) -> StereoRender:
         """Render the left and right images and the left z-depth."""
@@ -481,13 +442,10 @@ class GLRenderer:
             for t, unit in self._bound_textures:  # the bake pass and the scene programs read them
                 t.use(unit)
             baked = self._bake_views([T_sps_cam, T_sps_right])
-            self._draw(T_sps_cam, T_sps_cam, 0, frame_index, baked)
-            left = self._read_colour()
-            self.radiance_tex.read_into(self._rgbz)
+            left = self._view(T_sps_cam, T_sps_cam, 0, frame_index, baked)
             depth = self._rgbz[..., 3].copy()
             depth[depth <= 0] = np.inf  # nothing drawn there
-            self._draw(T_sps_right, T_sps_cam, 1, frame_index, baked)
-            right = self._read_colour()
+            right = self._view(T_sps_right, T_sps_cam, 1, frame_index, baked)
         return StereoRender(left, right, depth)
 
     def close(self) -> None:

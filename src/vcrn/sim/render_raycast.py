@@ -85,15 +85,7 @@ class RaycastRenderer:
         z = np.full(cam.height * cam.width, np.inf)
         z[ray] = t
         image = post_process(
-            self.water,
-            radiance.reshape(cam.height, cam.width, 3),
-            cam.fx,
-            cam.fy,
-            cam.cx,
-            cam.cy,
-            camera_index,
-            self.seed,
-            frame_index,
+            self.water, radiance.reshape(cam.height, cam.width, 3), cam, camera_index, self.seed, frame_index
         )
         return image, z.reshape(cam.height, cam.width).astype(np.float32)
 

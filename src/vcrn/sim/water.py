@@ -1,7 +1,10 @@
 """Light and water: illumination of a surface point, underwater image formation, sensor effects.
 
-One parameter set drives both renderers: the GL path evaluates it in ``shaders/scene.vert`` and
-``shaders/post.frag``, the ray-cast path with the numpy functions below (kept in step with them).
+One parameter set drives both renderers. The light and water reach the radiance of a surface
+point: the GL path evaluates them in ``shaders/scene.vert``, the ray-cast path with
+``vertex_light`` (kept in step with it). Both then hand their linear radiance image to
+``post_process``, one numba kernel for the sensor effects (on llvmpipe the same steps in a
+fragment shader cost about three times the CPU).
 
 Per colour channel c, for a mesh vertex at range ``r`` from the camera (Akkaynak-Treibitz form;
 evaluated at the vertices and interpolated over each triangle)::
@@ -12,22 +15,25 @@ evaluated at the vertices and interpolated over each triangle)::
 
 then a small Gaussian blur, vignetting ``(1 + |xy/z|^2)^-2v`` (cos^4 law for v = 1), sensor noise
 ``sigma^2 = read^2 + shot * I`` (Gaussian: a window of a seeded standard-normal field, at an
-offset hashed from camera, seed and frame, so that both paths draw the same noise and GL reads it
-with one fetch per pixel), gamma 1/2.2 and 8-bit quantisation.
+offset hashed from camera, seed and frame), gamma 1/2.2 and 8-bit quantisation.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+from numba import njit, prange
 
+from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.sim.texture import lowbias32
 
 BLUR_RADIUS = 1  # the separable blur has 2R+1 taps per axis (sigma <= 0.5 px: the next tap weighs < 4e-4)
 GAMMA = 1.0 / 2.2
+GAMMA_BINS = 65536  # bins of [0, 1] that give the quantisation its start level (gamma_thresholds)
 LAMP_CONE = 2  # lamp beam falloff cos^2 of the angle from its axis (fixed in scene.frag)
 NOISE_FIELD = 2048  # side of the sensor-noise field (a power of two, larger than an image)
 
@@ -157,9 +163,9 @@ def vertex_light(
 
 @cache
 def noise_field(seed: int) -> np.ndarray:
-    """The seed's standard-normal field (NOISE_FIELD, NOISE_FIELD, 3), float16 as GL stores it."""
+    """The seed's standard-normal field (NOISE_FIELD, NOISE_FIELD, 3), float32."""
     rng = np.random.default_rng([seed & 0xFFFFFFFF, 0x5E4503])
-    return rng.standard_normal((NOISE_FIELD, NOISE_FIELD, 3), dtype=np.float32).astype(np.float16)
+    return rng.standard_normal((NOISE_FIELD, NOISE_FIELD, 3), dtype=np.float32)
 
 
 def noise_offset(seed: int, frame_index: int, camera_index: int) -> tuple[int, int]:
@@ -173,41 +179,95 @@ def noise_offset(seed: int, frame_index: int, camera_index: int) -> tuple[int, i
     return salt % NOISE_FIELD, (salt // NOISE_FIELD) % NOISE_FIELD
 
 
-def gaussian_noise(shape: tuple[int, int], camera_index: int, seed: int, frame_index: int) -> np.ndarray:
-    """Standard normal noise (H, W, 3): the field's window for this camera, seed and frame."""
-    h, w = shape
-    ox, oy = noise_offset(seed, frame_index, camera_index)
-    rows = (np.arange(h) + oy) % NOISE_FIELD
-    cols = (np.arange(w) + ox) % NOISE_FIELD
-    return noise_field(seed)[rows[:, None], cols[None, :]].astype(np.float64)
+@cache
+def vignetting_map(camera: StereoCamera, strength: float) -> np.ndarray:
+    """The gain ``(1 + |xy/z|^2)^-2v`` at every pixel centre (H, W), float32; ones for v = 0."""
+    xn = (np.arange(camera.width) - camera.cx) / camera.fx
+    yn = (np.arange(camera.height) - camera.cy) / camera.fy
+    return ((1.0 + xn[None, :] ** 2 + yn[:, None] ** 2) ** (-2.0 * strength)).astype(np.float32)
+
+
+@cache
+def gamma_thresholds() -> tuple[np.ndarray, np.ndarray]:
+    """8-bit quantisation of ``x^GAMMA`` by thresholds: level k covers [t_k, t_k+1) with
+    t_k = ((k - 1/2) / 255)^(1/GAMMA), which is ``round(255 x^GAMMA)`` without a power per pixel.
+    Returns the thresholds (257,) float32, the ends finite sentinels, and a start level for each
+    of GAMMA_BINS + 1 equal bins of [0, 1] (the level of the bin's lower end)."""
+    k = np.arange(1, 256, dtype=np.float64)
+    t = np.concatenate([[-1.0], ((k - 0.5) / 255.0) ** (1.0 / GAMMA), [2.0]]).astype(np.float32)
+    ends = (np.arange(GAMMA_BINS + 1) / GAMMA_BINS).astype(np.float32)
+    return t, (np.searchsorted(t, ends, side="right") - 1).astype(np.int32)
+
+
+# numba runs prange on OpenMP, whose idle workers by default spin for 300 000 rounds after every
+# launch: between two images that took a core from llvmpipe's threads and cost more time than
+# the kernel saves. Waiting passively must be asked for before the pool starts (its first launch).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# fast-math without the no-NaN / no-infinity assumptions
+_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@njit(parallel=True, fastmath=_FASTMATH, cache=True)
+def _sensor_kernel(radiance, w0, w1, gain, read2, shot, field, ox, oy, thresholds, start, out) -> None:
+    """out (H, W, 3) uint8 from radiance (H, W, >=3): the separable blur (w1, w0, w1) with the edge
+    replicated, the vignetting gain, noise from the field window at (ox, oy), the quantisation."""
+    h, w = radiance.shape[0], radiance.shape[1]
+    mask = field.shape[0] - 1
+    bins = np.float32(len(start) - 1)
+    for y in prange(h):
+        above, below = radiance[max(y - 1, 0)], radiance[min(y + 1, h - 1)]
+        here = radiance[y]
+        column = np.empty((w + 2, 3), np.float32)  # the vertical pass, one column of margin each side
+        for x in range(w):
+            for c in range(3):
+                column[x + 1, c] = w1 * (above[x, c] + below[x, c]) + w0 * here[x, c]
+        column[0] = column[1]
+        column[w + 1] = column[w]
+        noise = field[(y + oy) & mask]
+        for x in range(w):
+            g = gain[y, x]
+            n = noise[(x + ox) & mask]
+            for c in range(3):
+                v = (w1 * (column[x, c] + column[x + 2, c]) + w0 * column[x + 1, c]) * g
+                v += np.sqrt(read2 + shot * max(v, np.float32(0.0))) * n[c]
+                v = min(max(v, np.float32(0.0)), np.float32(1.0))
+                q = start[int(v * bins)]
+                while v < thresholds[q]:  # float rounding of v * bins
+                    q -= 1
+                while v >= thresholds[q + 1]:
+                    q += 1
+                out[y, x, c] = q
 
 
 def post_process(
     water: WaterModel,
-    radiance_img: np.ndarray,
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
+    radiance: np.ndarray,
+    camera: StereoCamera,
     camera_index: int,
     seed: int,
     frame_index: int,
 ) -> np.ndarray:
-    """Blur, vignetting, sensor noise, gamma and quantisation: (H, W, 3) float -> uint8 RGB."""
-    import cv2
-
-    h, w, _ = radiance_img.shape
-    taps = water.blur_weights()
-    img = cv2.sepFilter2D(
-        radiance_img.astype(np.float32), -1, taps, taps, borderType=cv2.BORDER_REPLICATE
-    ).astype(np.float64)
-    if water.vignetting > 0:
-        xn = (np.arange(w) - cx) / fx
-        yn = (np.arange(h) - cy) / fy
-        rr = xn[None, :] ** 2 + yn[:, None] ** 2
-        img *= ((1.0 + rr) ** (-2.0 * water.vignetting))[..., None]
-    if water.read_noise > 0 or water.shot_noise > 0:
-        sigma = np.sqrt(water.read_noise**2 + water.shot_noise * np.maximum(img, 0.0))
-        img = img + sigma * gaussian_noise((h, w), camera_index, seed, frame_index)
-    img = np.clip(img, 0.0, 1.0) ** GAMMA
-    return np.floor(img * 255.0 + 0.5).astype(np.uint8)
+    """Blur, vignetting, sensor noise, gamma and quantisation of a linear radiance image (H, W, 3
+    or more channels; those after the third are ignored) -> (H, W, 3) uint8 RGB."""
+    h, w = radiance.shape[:2]
+    if (w, h) != (camera.width, camera.height) or radiance.ndim != 3 or radiance.shape[2] < 3:
+        raise ValueError(f"radiance {radiance.shape} does not fit a {camera.width}x{camera.height} camera")
+    w1, w0, _ = water.blur_weights().astype(np.float32)
+    ox, oy = noise_offset(seed, frame_index, camera_index)
+    thresholds, start = gamma_thresholds()
+    out = np.empty((h, w, 3), np.uint8)
+    _sensor_kernel(
+        np.ascontiguousarray(radiance, dtype=np.float32),
+        w0,
+        w1,
+        vignetting_map(camera, water.vignetting),
+        np.float32(water.read_noise**2),
+        np.float32(water.shot_noise),
+        noise_field(seed),
+        ox,
+        oy,
+        thresholds,
+        start,
+        out,
+    )
+    return out
