@@ -1,5 +1,6 @@
-"""Time per 1200x900 stereo pair: rendering + water model + read-back of two colour images and
-the left depth, along a straight pass over the cluster at 4 m altitude.
+"""Time per 1200x900 stereo pair: rendering + water model (the GL backend reads each view's
+radiance back for the sensor-effects kernel) + the left depth, along a straight pass over the
+cluster at 4 m altitude.
 
     .venv/bin/python benchmarks/bench_render.py [--frames 20] [--step 0.5] [--repeat 1] [--raycast]
 
@@ -7,8 +8,8 @@ the left depth, along a straight pass over the cluster at 4 m altitude.
 every 10 frames at 0.5 m/s), 0.05 m a 10 fps video. The GL backend bakes the seabed albedo of
 newly seen ground, so the cost per pair grows with the step.
 
-Prints wall and process-CPU milliseconds per pair for each configuration (the GL backend runs on
-llvmpipe threads, so CPU time above wall time means it used more than one core). ``--repeat N``
+Prints wall and process-CPU milliseconds per pair for each configuration (llvmpipe and the sensor-effects
+kernel run on threads, so CPU time above wall time means they used more than one core). ``--repeat N``
 times each configuration N times, each with a fresh renderer (an empty atlas), and adds the
 median over the runs: a shared machine's speed changes from one run to the next. Beside each
 configuration, the median of a fixed job run after every pair (``machine.reference_ms``, ORB on a
