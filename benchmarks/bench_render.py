@@ -8,12 +8,12 @@ cluster at 4 m altitude.
 every 10 frames at 0.5 m/s), 0.05 m a 10 fps video. The GL backend bakes the seabed albedo of
 newly seen ground, so the cost per pair grows with the step.
 
-Prints wall and process-CPU milliseconds per pair for each configuration (llvmpipe and the sensor-effects
-kernel run on threads, so CPU time above wall time means they used more than one core). ``--repeat N``
-times each configuration N times, each with a fresh renderer (an empty atlas), and adds the
-median over the runs: a shared machine's speed changes from one run to the next. Beside each
-configuration, the median of a fixed job run after every pair (``machine.reference_ms``, ORB on a
-fixed image) says how fast the machine ran meanwhile, so figures from different runs can be
+Prints wall and process-CPU milliseconds per pair for each configuration (llvmpipe and the
+sensor-effects kernel run on threads, so CPU time above wall time means they used more than one core).
+``--repeat N`` times each configuration N times, each with a fresh renderer (an empty atlas), and
+adds the median over the runs: a shared machine's speed changes from one run to the next. Beside
+each configuration, the median of a fixed job run after every pair (``machine.reference_ms``, ORB
+on a fixed image) says how fast the machine ran meanwhile, so figures from different runs can be
 compared.
 """
 
