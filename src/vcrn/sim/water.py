@@ -31,7 +31,7 @@ from vcrn.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.sim.texture import lowbias32
 
-BLUR_RADIUS = 1  # the separable blur has 2R+1 taps per axis (sigma <= 0.5 px: the next tap weighs < 4e-4)
+BLUR_RADIUS = 1  # 2R+1 = 3 taps per axis, as _sensor_kernel's blur (sigma <= 0.5 px: a 4th weighs < 4e-4)
 GAMMA = 1.0 / 2.2
 GAMMA_BINS = 65536  # bins of [0, 1] that give the quantisation its start level (gamma_thresholds)
 LAMP_CONE = 2  # lamp beam falloff cos^2 of the angle from its axis (fixed in scene.frag)
@@ -249,9 +249,9 @@ def post_process(
 ) -> np.ndarray:
     """Blur, vignetting, sensor noise, gamma and quantisation of a linear radiance image (H, W, 3
     or more channels; those after the third are ignored) -> (H, W, 3) uint8 RGB."""
-    h, w = radiance.shape[:2]
-    if (w, h) != (camera.width, camera.height) or radiance.ndim != 3 or radiance.shape[2] < 3:
+    if radiance.ndim != 3 or radiance.shape[1::-1] != (camera.width, camera.height) or radiance.shape[2] < 3:
         raise ValueError(f"radiance {radiance.shape} does not fit a {camera.width}x{camera.height} camera")
+    h, w = radiance.shape[:2]
     w1, w0, _ = water.blur_weights().astype(np.float32)
     ox, oy = noise_offset(seed, frame_index, camera_index)
     thresholds, start = gamma_thresholds()
