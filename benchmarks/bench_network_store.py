@@ -41,13 +41,14 @@ from pathlib import Path
 
 import numpy as np
 
-from vcrn.camera import StereoCamera, ground_footprint
+from vcrn.core.camera import StereoCamera, ground_footprint
+from vcrn.core.geometry import make_T, transform_points
 from vcrn.datasets import open_dataset
-from vcrn.frontend import StereoFrontend
-from vcrn.geometry import make_T, transform_points
-from vcrn.navigator import Anchor, Navigator, NavigatorConfig
+from vcrn.navigation.config import Config, NavigatorConfig
+from vcrn.navigation.navigator import Anchor, Navigator
 from vcrn.network import FilmingParameters, FrameFeatures, NetworkStore, ReferencePoint, Run
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
+from vcrn.odometry.frontend import StereoFrontend
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence
 
 SITE_M = np.array([200.0, 300.0, 10.0])
 ALTITUDE_M = 3.0
@@ -228,7 +229,7 @@ def measure_search(path: Path, camera, real: list[ReferencePoint], n_queries: in
             t0 = time.perf_counter()
             store.get_reference_point(point.id)
             read_s.append(time.perf_counter() - t0)
-        navigator = Navigator(store, camera, None, "search", "inspection", None, config)
+        navigator = Navigator(store, camera, None, "search", "inspection", None, Config(navigator=config))
         searches = {
             "over the site": time_candidate_search(navigator, poses, real[0].features),
             "beside the real PR1s": time_candidate_search(  # 0.36 m from each

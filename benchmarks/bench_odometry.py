@@ -23,8 +23,8 @@ import numpy as np
 from machine import describe
 
 from vcrn.datasets import StereoDataset, StereoFrame, open_dataset
-from vcrn.odometry import StereoOdometry
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
+from vcrn.odometry.stereo_odometry import StereoOdometry
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence
 
 KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti-odometry-06-0000-0050"
 

@@ -22,10 +22,11 @@ from dataclasses import dataclass  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vcrn.camera import StereoCamera  # noqa: E402
-from vcrn.corners import stereo_cloud, to_gray  # noqa: E402
-from vcrn.geometry import make_T  # noqa: E402
-from vcrn.recognition import recognize  # noqa: E402
+from vcrn.core.camera import StereoCamera  # noqa: E402
+from vcrn.core.geometry import make_T  # noqa: E402
+from vcrn.core.image import to_gray  # noqa: E402
+from vcrn.recognition.corners import stereo_cloud  # noqa: E402
+from vcrn.recognition.recognizer import recognize  # noqa: E402
 from vcrn.sim.render import make_renderer  # noqa: E402
 from vcrn.sim.scene import build_scene  # noqa: E402
 

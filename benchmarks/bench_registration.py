@@ -1,4 +1,4 @@
-"""Cost and accuracy of referencing: ``vcrn.registration.register`` on 2000-feature frames.
+"""Cost and accuracy of referencing: ``vcrn.referencing.registration.register`` on 2000-feature frames.
 
 Single thread (BLAS, OpenCV and small_gicp limited to one). Frames: the warped-texture plane
 (640x480, the front end's 2000 ORB features), the reference straight down at 3 m, current views
@@ -27,10 +27,10 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import small_gicp  # noqa: E402
 
-from vcrn.frontend import StereoFrontend  # noqa: E402
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg  # noqa: E402
-from vcrn.registration import register  # noqa: E402
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence  # noqa: E402
+from vcrn.core.geometry import exp_so3, inv_T, make_T, rotation_angle_deg  # noqa: E402
+from vcrn.odometry.frontend import StereoFrontend  # noqa: E402
+from vcrn.referencing.registration import register  # noqa: E402
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence  # noqa: E402
 
 POSES = [  # (x, y, yaw deg, altitude) of the current view; the reference is at (0, 0, 0, 3)
     (0.5, 0.2, 10.0, 3.0),

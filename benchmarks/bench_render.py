@@ -25,8 +25,8 @@ import time
 import numpy as np
 from machine import describe, reference_ms
 
-from vcrn.camera import StereoCamera
-from vcrn.geometry import make_T
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import make_T
 from vcrn.sim.render import make_renderer
 from vcrn.sim.scene import build_scene
 

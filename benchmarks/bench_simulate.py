@@ -1,6 +1,6 @@
 """Benchmark ``vcrn simulate --preset paper --every 10``: wall time and peak RSS.
 
-Targets (issue 3): the three runs, files included, in under 2 minutes on a 2-core machine; peak
+Targets: the three runs, files included, in under 2 minutes on a 2-core machine; peak
 RSS under 2 GB. Usage: ``python benchmarks/bench_simulate.py [--every 10] [--keep DIR]``.
 """
 

@@ -10,7 +10,7 @@ down with a random yaw:
 
 An accepted pose more than 10 cm or 2 deg off counts as a wrong recognition: a failure, never
 in the "accepted and correct" share (its error still enters the accuracy figures). Prints the
-figures the targets of issue 4 name, with wall-clock and CPU time per attempt (the CPU time is
+figures the recognition targets name, with wall-clock and CPU time per attempt (the CPU time is
 what a shared machine cannot inflate). ``--check`` exits 1 on any wrong accepted result.
 Usage:
     python benchmarks/eval_recognition.py [--per-object 12] [--negatives 100] [--water clear]
@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from vcrn.camera import StereoCamera
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
-from vcrn.recognition import recognize
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
+from vcrn.recognition.recognizer import recognize
 from vcrn.sim.render import Renderer, make_renderer
 from vcrn.sim.scene import Scene, build_scene
 
@@ -104,7 +104,7 @@ class CaseFigures:
 
 @dataclass
 class Evaluation:
-    """Every figure the issue's targets name."""
+    """Every figure the targets name."""
 
     cases: dict[str, CaseFigures]
     negatives: int
@@ -202,7 +202,7 @@ def evaluate(
 
 
 def report(evaluation: Evaluation) -> None:
-    """Print the figures in the issue's terms."""
+    """Print the figures in the targets' terms."""
     for object_id in evaluation.left_out:
         print(f"{object_id}: never fully in one view at 3-5 m, left out of the accuracy figures")
     for case, label in (

@@ -25,10 +25,10 @@ import cv2
 import numpy as np
 from bench_odometry import KITTI, floor, warm_up
 
-from vcrn import metrics
 from vcrn.datasets import StereoDataset, open_dataset
-from vcrn.frontend import FrontendConfig
-from vcrn.odometry import OdometryConfig, StereoOdometry, run_odometry, trajectory_of
+from vcrn.evaluation import metrics
+from vcrn.odometry.frontend import FrontendConfig
+from vcrn.odometry.stereo_odometry import OdometryConfig, StereoOdometry, run_odometry, trajectory_of
 
 RUNS = ("survey", "near", "far")
 

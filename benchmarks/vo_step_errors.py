@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vcrn.core.geometry import inv_T, rotation_angle_deg
 from vcrn.datasets import open_dataset
-from vcrn.geometry import inv_T, rotation_angle_deg
-from vcrn.odometry import OdometryStep, StereoOdometry
+from vcrn.odometry.stereo_odometry import OdometryStep, StereoOdometry
 
 
 def main() -> None:

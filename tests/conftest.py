@@ -1,4 +1,5 @@
-"""Shared test fixtures: the path to ``../shared/data`` (tests that need it skip without it)."""
+"""Fixtures for the real data sets; a test that takes one is marked ``real_data`` and skips, with
+the reason, where the data are absent (``helpers.real_data``)."""
 
 from __future__ import annotations
 
@@ -6,12 +7,31 @@ from pathlib import Path
 
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from helpers.real_data import real_data
+
+REAL_DATA = {
+    "kitti06": "kitti-odometry-06-0000-0050",  # KITTI odometry 06, frames 0-50, with ground truth
+    "euroc": "euroc-v1_01-first95",  # raw EuRoC V1_01, the first 95 stereo pairs
+    "evo_reference": "evo-reference",  # real trajectories and evo's own figures on them
+}
 
 
-def shared_path(name: str) -> Path:
-    """A folder of ``../shared/data``, or skip the test with the reason."""
-    path = SHARED_DATA / name
-    if not path.exists():
-        pytest.skip(f"{path} not found: ../shared/data is needed for this real-data test")
-    return path
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if REAL_DATA.keys() & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.real_data)
+
+
+@pytest.fixture(scope="session")
+def kitti06() -> Path:
+    return real_data(REAL_DATA["kitti06"])
+
+
+@pytest.fixture(scope="session")
+def euroc() -> Path:
+    return real_data(REAL_DATA["euroc"])
+
+
+@pytest.fixture(scope="session")
+def evo_reference() -> Path:
+    return real_data(REAL_DATA["evo_reference"])

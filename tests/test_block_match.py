@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 from skimage import data as skdata
 
-from vcrn.block_match import block_match_rows
+from vcrn.odometry.block_match import block_match_rows
 
 # the front end's defaults: radius, window, side window, side offset, disagreement, slope
 PARAMS = (3, 9, 5, 4, 0.3, 1.5)

@@ -6,17 +6,18 @@ import cv2
 import numpy as np
 import pytest
 
+from vcrn.core.geometry import exp_so3, inv_T, make_T
 from vcrn.datasets import open_dataset
-from vcrn.geometry import exp_so3, inv_T, make_T
-from vcrn.odometry import run_odometry, trajectory_of
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
+from vcrn.odometry.stereo_odometry import run_odometry, trajectory_of
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
 
-from asl_writer import write_asl
-from conftest import shared_path
+from helpers.asl_writer import write_asl
+
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 
-def test_kitti_excerpt_reader():
-    ds = open_dataset(shared_path("kitti-odometry-06-0000-0050"))
+def test_kitti_excerpt_reader(kitti06):
+    ds = open_dataset(kitti06)
     assert len(ds) == 51
     assert np.isclose(ds.camera.baseline, 0.5372, atol=1e-4)
     assert (ds.camera.width, ds.camera.height) == (1226, 370)
@@ -28,10 +29,10 @@ def test_kitti_excerpt_reader():
     assert frame.left.shape == (370, 1226) and frame.left.dtype == np.uint8
 
 
-def test_euroc_excerpt_reader_pairs_by_timestamp_and_rectifies():
+def test_euroc_excerpt_reader_pairs_by_timestamp_and_rectifies(euroc):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ds = open_dataset(shared_path("euroc-v1_01-first95"))
+        ds = open_dataset(euroc)
     assert any("dropped 4 frames" in str(w.message) for w in caught)
     assert len(ds) == 95
     assert abs(ds.camera.baseline - 0.1101) <= 0.001
@@ -40,9 +41,9 @@ def test_euroc_excerpt_reader_pairs_by_timestamp_and_rectifies():
     assert np.linalg.norm(gt.poses[-1][:3, 3]) < 0.01
 
 
-def test_euroc_rectified_rows_align():
-    ds = open_dataset(shared_path("euroc-v1_01-first95"))
-    from vcrn.frontend import StereoFrontend
+def test_euroc_rectified_rows_align(euroc):
+    ds = open_dataset(euroc)
+    from vcrn.odometry.frontend import StereoFrontend
 
     fe = StereoFrontend(ds.camera)
     dy = []
@@ -72,7 +73,7 @@ def raw_stereo_folder(tmp_path, n: int = 16):
     stamps = (1_000_000_000 + np.arange(n) * 100_000_000).astype(np.int64)
     gt_t = seq.ground_truth.timestamps
     fine_t = np.arange(-0.05, gt_t[-1] + 0.051, 0.05)
-    from vcrn.trajectory import Trajectory
+    from vcrn.core.trajectory import Trajectory
 
     fine = Trajectory(gt_t, seq.ground_truth.poses).interpolate(np.clip(fine_t, 0, gt_t[-1]), max_gap=1.0)
     T_w_body = fine.poses @ inv_T(T_B_c0)

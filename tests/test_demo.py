@@ -1,14 +1,14 @@
 """`vcrn demo --quick` end to end: simulate the paper preset, navigate, evaluate, report; what
 the technique guarantees on the working runs.
 
-Issue 5's headline target (network RMS <= 0.35 x plain VO after the first reference) is not met
+The experiment's headline target (network RMS <= 0.35 x plain VO after the first reference) is not met
 on every run: plain VO drifts only a few cm over these runs (quick demo: 2-5 cm RMS; the full
 demo: 1.3 cm far, 5.9 cm near, where the near run meets it), and a reference cannot bring the
 error below its point's own error plus the drift since. The test asserts what holds whatever the VO's drift:
 every run references the survey's PR1s at least twice, each accepted PR1 reference leaves the
-error within its point's true error + 3 cm (issue 5), and the network's RMS after its first
+error within its point's true error + 3 cm, and the network's RMS after its first
 reference exceeds plain VO's by at most 1 cm (the references' own noise); every run's object
-references leave the SPS-frame error within 6 cm (issue 5). The ratio is reported."""
+references leave the SPS-frame error within 6 cm. The ratio is reported."""
 
 from __future__ import annotations
 
@@ -19,9 +19,12 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from vcrn.commands import demo
+from vcrn.cli import demo as demo_command
+from vcrn.evaluation import demo
 
-REFERENCE_SLACK_M = 0.03  # issue 5: after a PR1 reference, within its point's error + 3 cm
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
+
+REFERENCE_SLACK_M = 0.03  # experiment target: after a PR1 reference, within its point's error + 3 cm
 NO_WORSE_M = 0.01  # the network's RMS may exceed plain VO's by the references' own noise only
 
 
@@ -29,7 +32,7 @@ NO_WORSE_M = 0.01  # the network's RMS may exceed plain VO's by the references' 
 def quick_demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo") / "out"
     app = typer.Typer()
-    demo.register(app)
+    demo_command.register(app)
     app.command("noop")(lambda: None)  # a second command keeps "demo" a subcommand
     result = CliRunner().invoke(app, ["demo", "--quick", "--out", str(out)])
     assert result.exit_code == 0, result.output + repr(result.exception)
@@ -78,8 +81,8 @@ def test_references_reset_the_error_and_the_network_is_no_worse_than_plain_vo(qu
     assert not failures, "; ".join(failures) + " | all: " + "; ".join(figures)
 
 
-def test_object_references_bring_the_sps_error_within_issue_5s_bound(quick_demo):
-    """Issue 5: after an object reference the error in the SPS frame is at most 6 cm; at 600x450
+def test_object_references_bring_the_sps_error_within_the_targets_bound(quick_demo):
+    """After an object reference the error in the SPS frame is at most 6 cm; at 600x450
     every working run recognises an object (corners are detected at the same working width as
     at full size)."""
     out, _ = quick_demo

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from vcrn import metrics
+from vcrn.core.geometry import exp_so3, make_T
+from vcrn.core.trajectory import Trajectory
 from vcrn.datasets.formats import (
     read_asl_groundtruth,
     read_kitti_poses,
@@ -11,10 +12,7 @@ from vcrn.datasets.formats import (
     write_tum,
 )
 from vcrn.errors import InputError
-from vcrn.geometry import exp_so3, make_T
-from vcrn.trajectory import Trajectory
-
-from conftest import shared_path
+from vcrn.evaluation import metrics
 
 
 def sample_trajectory(n: int = 20) -> Trajectory:
@@ -53,12 +51,12 @@ def test_wrong_column_count(tmp_path):
         read_trajectory(path)
 
 
-def test_ape_equals_evo_on_real_trajectories():
+def test_ape_equals_evo_on_real_trajectories(evo_reference):
     evo_sync = pytest.importorskip("evo.core.sync", reason="evo is an optional dependency")
     from evo.core import metrics as evo_metrics
     from evo.tools import file_interface
 
-    data = shared_path("evo-reference")
+    data = evo_reference
     cases = [
         (file_interface.read_kitti_poses_file, data / "KITTI_00_ORB.txt", data / "KITTI_00_gt.txt"),
         (
@@ -80,8 +78,8 @@ def test_ape_equals_evo_on_real_trajectories():
         assert abs(metrics.ape(ours_est, ours_gt).rmse - expected) < 1e-6, est_path.name
 
 
-def test_asl_groundtruth_reader_on_real_file():
-    traj = read_asl_groundtruth(shared_path("evo-reference") / "V102_groundtruth.csv")
+def test_asl_groundtruth_reader_on_real_file(evo_reference):
+    traj = read_asl_groundtruth(evo_reference / "V102_groundtruth.csv")
     assert len(traj) > 1000
     assert np.all(np.diff(traj.timestamps) > 0)
     assert np.allclose(np.linalg.det(traj.poses[:, :3, :3]), 1.0)

@@ -4,14 +4,14 @@ import cv2
 import numpy as np
 from skimage import data as skdata
 
-from vcrn.camera import StereoCamera
-from vcrn.frontend import (
+from vcrn.core.camera import StereoCamera
+from vcrn.core.image import to_gray
+from vcrn.odometry.frontend import (
     StereoFrontend,
     best_per_query,
     flatten_illumination,
     hamming,
     pairs_in_windows,
-    to_gray,
 )
 
 

@@ -2,14 +2,14 @@
 
 import numpy as np
 
-from vcrn.gauss_newton import (
+from vcrn.core.geometry import exp_so3, make_T
+from vcrn.odometry.gauss_newton import (
     inverse_3x3,
     landmark_steps,
     normal_equations,
     reduced_system,
     stereo_residuals,
 )
-from vcrn.geometry import exp_so3, make_T
 
 FX, FY, CX, CY, BASELINE = 700.0, 710.0, 600.0, 180.0, 0.54
 

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vcrn.geometry import (
+from vcrn.core.geometry import (
     R_from_quat_xyzw,
     T_from_tq,
     average_transforms,

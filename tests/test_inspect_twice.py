@@ -10,13 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_navigator import CONFIG, NAV, path
 
+from vcrn.core.geometry import inv_T
 from vcrn.datasets.nav import NavFixes
-from vcrn.geometry import inv_T
-from vcrn.navigator import Navigator
+from vcrn.navigation.config import Config
+from vcrn.navigation.navigator import Navigator
 from vcrn.network.store import NetworkStore
-from vcrn.synthetic import WarpedTextureSequence
+from vcrn.sim.warped_texture import WarpedTextureSequence
+
+from helpers.plane_site import CONFIG, NAV, path
+
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 
 def coarse_navigation(seq: WarpedTextureSequence, seed: int) -> NavFixes:
@@ -33,7 +37,9 @@ def fly(store, world, poses, name: str, kind: str, seed: int):
     """One run over the shared seabed, position by position."""
     seq = WarpedTextureSequence(CONFIG, poses)
     seq._texture, seq._origin = world._texture, world._origin  # one seabed for all runs
-    navigator = Navigator(store, seq.camera, None, name, kind, coarse_navigation(seq, seed), NAV)
+    navigator = Navigator(
+        store, seq.camera, None, name, kind, coarse_navigation(seq, seed), Config(navigator=NAV)
+    )
     for frame in seq:
         navigator.process(frame)
     return navigator, seq

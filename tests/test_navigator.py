@@ -6,37 +6,16 @@ import json
 import numpy as np
 import pytest
 
-from vcrn.geometry import exp_so3, inv_T, make_T
-from vcrn.navigator import Navigator, NavigatorConfig, footprint_overlaps
+from vcrn.core.geometry import exp_so3, inv_T, make_T
+from vcrn.navigation.config import Config, NavigatorConfig
+from vcrn.navigation.navigator import Navigator, footprint_overlaps
 from vcrn.network import PointSummary
 from vcrn.network.store import NetworkStore
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
+from vcrn.sim.warped_texture import WarpedTextureSequence
 
-CONFIG = WarpedTextureConfig(width=640, height=480, altitude=2.5, seed=4)
-NAV = NavigatorConfig(
-    pr1_spacing_m=0.25, survey_pr1_distance_m=1.0, recognition_every=10**9, reference_min_sigma_m=0.0
-)  # a site a tenth of the real size: reference whenever it lowers the predicted error
+from helpers.plane_site import CONFIG, NAV, fly, path
 
-
-def path(start, end, yaw_start, yaw_end, n):
-    """Down-looking camera poses T_world_cam along a straight line with a turning heading."""
-    poses = []
-    for s in np.linspace(0.0, 1.0, n):
-        yaw = np.radians(yaw_start + s * (yaw_end - yaw_start))
-        R = exp_so3([0, 0, yaw]) @ np.diag([1.0, -1.0, -1.0])
-        poses.append(
-            make_T(R, np.asarray(start, float) + s * (np.asarray(end, float) - np.asarray(start, float)))
-        )
-    return np.stack(poses)
-
-
-def fly(store, poses, name, kind, texture_poses):
-    seq = WarpedTextureSequence(CONFIG, poses)
-    seq._texture, seq._origin = texture_poses._texture, texture_poses._origin  # one seabed for all runs
-    nav = Navigator(store, seq.camera, None, name, kind, None, NAV)
-    for frame in seq:
-        nav.process(frame)
-    return nav, seq
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 
 @pytest.fixture(scope="module")
@@ -91,26 +70,24 @@ def test_far_start_is_linked_at_the_first_pr1_it_meets(site):
         assert np.linalg.norm(est.T_w1_cam[:3, 3] - true_w1(T0, T)[:3, 3]) < 0.03
 
 
-def test_kitti_even_frames_survey_odd_frames_inspect(tmp_path):
+def test_kitti_even_frames_survey_odd_frames_inspect(tmp_path, kitti06):
     """Real images: a network from the even frames, an inspection run on the odd frames (about
     0.6 m away); no coarse navigation, so the start link is tried first. Every reference is used
     (not only those that lower the predicted error), to test the registrations on real images."""
     from vcrn.datasets import open_dataset
 
-    from conftest import shared_path
-
-    ds = open_dataset(shared_path("kitti-odometry-06-0000-0050"))
+    ds = open_dataset(kitti06)
     gt = ds.ground_truth.poses
     store = NetworkStore.create(tmp_path / "kitti.sqlite")
     # a car covers 1.8 m between even frames: its survey forms PR1s over 12 m, not the AUV's 6
     even = NavigatorConfig(recognition_every=10**9, survey_pr1_distance_m=12.0)
-    survey = Navigator(store, ds.camera, None, "even", "survey", None, even)
+    survey = Navigator(store, ds.camera, None, "even", "survey", None, Config(navigator=even))
     for i in range(0, len(ds), 2):
         survey.process(ds[i])
     every_reference = NavigatorConfig(
         recognition_every=10**9, survey_pr1_distance_m=12.0, only_gainful_references=False
     )
-    inspect = Navigator(store, ds.camera, None, "odd", "inspection", None, every_reference)
+    inspect = Navigator(store, ds.camera, None, "odd", "inspection", None, Config(navigator=every_reference))
     odd = list(range(1, len(ds), 2))
     for i in odd:
         inspect.process(ds[i])

@@ -13,18 +13,20 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from test_network_store import file_state
 
-from vcrn import cli
+from vcrn.cli import app as cli
+from vcrn.datasets.sps import SpsModel
+from vcrn.navigation.runner import run_mission
 from vcrn.network import SCHEMA_VERSION, NetworkStore, ReferencePoint
 from vcrn.network.plot import camera_down, top_view
-from vcrn.runs import run_mission
-from vcrn.sps import SpsModel
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
 
-from sim_fakes import FakeScene
+from helpers.files import file_state
+from helpers.sim_fakes import FakeScene
 
-KILLED_SURVEY = Path(__file__).with_name("survey_killed_at_point.py")
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
+
+KILLED_SURVEY = Path(__file__).parent / "helpers" / "survey_killed_at_point.py"
 SURVEY_FRAMES = 16  # 0.3 m a frame: PR1s about every 1.2 m (the navigator's spacing is 1 m)
 
 

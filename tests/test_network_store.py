@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import shapely
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.network import (
     SCHEMA_VERSION,
@@ -25,9 +25,10 @@ from vcrn.network import (
     Run,
 )
 
-from network_store_writer import KILL_WRITER_FEATURES, kill_writer_point, sample_point
+from helpers.files import file_state
+from helpers.network_store_writer import KILL_WRITER_FEATURES, kill_writer_point, sample_point
 
-WRITER = Path(__file__).with_name("network_store_writer.py")
+WRITER = Path(__file__).parent / "helpers" / "network_store_writer.py"
 
 
 def assert_identical(a: object, b: object, where: str = "point") -> None:
@@ -42,11 +43,6 @@ def assert_identical(a: object, b: object, where: str = "point") -> None:
         assert a.tobytes() == b.tobytes(), where
     else:
         assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
-
-
-def file_state(directory: Path) -> dict[str, bytes]:
-    """The bytes of every file in a directory, by name."""
-    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
 
 
 @pytest.fixture
@@ -157,6 +153,7 @@ def random_boxes(rng: np.random.Generator, coordinates: np.ndarray, n: int) -> l
     return boxes
 
 
+@pytest.mark.slow
 def test_box_queries_match_brute_force(tmp_path: Path) -> None:
     rng = np.random.default_rng(11)
     w1: dict[int, np.ndarray] = {}

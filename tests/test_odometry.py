@@ -2,14 +2,15 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
-from vcrn import metrics
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
 from vcrn.datasets import open_dataset
 from vcrn.datasets.base import StereoFrame
 from vcrn.datasets.formats import read_tum
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
-from vcrn.odometry import (
+from vcrn.evaluation import metrics
+from vcrn.odometry.stereo_odometry import (
     Bearings,
     OdometryConfig,
     StereoOdometry,
@@ -17,9 +18,9 @@ from vcrn.odometry import (
     sampson_distances,
     trajectory_of,
 )
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence
 
-from conftest import shared_path
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 
 def test_vo_on_warped_texture_is_accurate_and_deterministic():
@@ -153,7 +154,7 @@ def test_step_processes_every_nth_frame():
 def test_too_few_inliers_is_reported_not_hidden():
     seq = WarpedTextureSequence(WarpedTextureConfig(width=640, height=480, frames=4))
     vo_steps = []
-    from vcrn.odometry import StereoOdometry
+    from vcrn.odometry.stereo_odometry import StereoOdometry
 
     vo = StereoOdometry(seq.camera)
     for i, frame in enumerate(seq):
@@ -163,20 +164,20 @@ def test_too_few_inliers_is_reported_not_hidden():
     assert vo_steps[3].status != "failed"
 
 
-def test_kitti_excerpt_accuracy():
-    """Issue targets: ATE <= 5 cm and RPE <= 0.60 % (2.90 cm and 0.596 % with the landmarks' KLT
+def test_kitti_excerpt_accuracy(kitti06):
+    """Targets: ATE <= 5 cm and RPE <= 0.60 % (2.90 cm and 0.596 % with the landmarks' KLT
     refinement at pyramid level 0; 3.13 cm and 0.598 % with RANSAC skipped where
     the prediction fits and the coarse stereo search bounded by the previous pair; 2.67 cm and
     0.592 % before; 3.33 cm and 0.728 % before keypoints without stereo depth added epipolar
     residuals)."""
-    ds = open_dataset(shared_path("kitti-odometry-06-0000-0050"))
+    ds = open_dataset(kitti06)
     est, gt = metrics.associate(trajectory_of(list(run_odometry(ds))), ds.ground_truth_in_first_camera())
     assert metrics.ape(est, gt).rmse <= 0.05
     assert metrics.relative_translation_error_percent(est, gt, 10) <= 0.60
 
 
-def test_euroc_raw_excerpt_stays_put():
-    ds = open_dataset(shared_path("euroc-v1_01-first95"))
+def test_euroc_raw_excerpt_stays_put(euroc):
+    ds = open_dataset(euroc)
     steps = list(run_odometry(ds))
     assert all(s.status != "failed" for s in steps)
     T_end = trajectory_of(steps).poses[-1]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vcrn.geometry import exp_so3, inv_T, log_so3, make_T, rotation_angle_deg
-from vcrn.pose_fusion import fuse_poses, isotropic_covariance, world_covariance
+from vcrn.core.geometry import exp_so3, inv_T, log_so3, make_T, rotation_angle_deg
+from vcrn.core.pose_fusion import fuse_poses, isotropic_covariance, world_covariance
 
 
 def test_equal_covariances_meet_halfway():
@@ -34,6 +34,7 @@ def test_each_estimate_keeps_what_it_knows_best():
     assert np.sqrt(cov[0, 0]) < 0.011 and np.sqrt(cov[5, 5]) < np.radians(0.0101)
 
 
+@pytest.mark.slow
 def test_world_covariance_moves_a_registration_into_the_world_frame():
     """Sampled perturbations of ``T_ref_cur`` give the covariance ``world_covariance`` predicts."""
     rng = np.random.default_rng(0)

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 import yaml
 
-from vcrn.camera import StereoCamera
-from vcrn.corners import StereoCloud, detect_corners, refine_cloud, stereo_cloud
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
+from vcrn.datasets.sps import SpsModel, SpsModelError, SpsObject, load_sps_model
 from vcrn.errors import InputError
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
-from vcrn.recognition import (
+from vcrn.recognition.corners import StereoCloud, detect_corners, refine_cloud, stereo_cloud
+from vcrn.recognition.recognizer import (
     RecognitionParams,
     SceneCloud,
     fit_seabed_plane,
@@ -23,7 +24,6 @@ from vcrn.recognition import (
     recognize_in_cloud,
     refine_pose_stereo,
 )
-from vcrn.sps import SpsModel, SpsModelError, SpsObject, load_sps_model
 
 CAMERA = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
 PARAMS = RecognitionParams()

@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vcrn.camera import StereoCamera
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg
-from vcrn.recognition import recognize
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import exp_so3, inv_T, make_T, rotation_angle_deg
+from vcrn.recognition.recognizer import recognize
 from vcrn.sim.render import make_renderer
 from vcrn.sim.scene import build_scene
+
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 CAMERA = StereoCamera.from_fov(1200, 900, 70.0, 0.25)
 EVAL_SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "eval_recognition.py"

@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vcrn.camera import StereoCamera
-from vcrn.frontend import StereoFeatures, StereoFrontend, hamming
-from vcrn.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import exp_so3, inv_T, make_T, rotation_angle_deg, transform_points
 from vcrn.network.points import FrameFeatures
-from vcrn.registration import RegistrationConfig, register
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
+from vcrn.odometry.frontend import StereoFeatures, StereoFrontend, hamming
+from vcrn.referencing.registration import RegistrationConfig, register
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence
 
 R_DOWN = np.diag([1.0, -1.0, -1.0])  # camera looking straight down, image x along world x
 
@@ -84,6 +84,7 @@ HARDER_POSES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("x", "y", "yaw", "altitude"), ACCURATE_POSES)
 def test_recovers_transform_without_prior(views: PlaneViews, x, y, yaw, altitude) -> None:
     T_world_cur = pose_above_plane(x, y, yaw, altitude)
@@ -253,6 +254,7 @@ def test_nearly_collinear_points_are_rejected_as_degenerate() -> None:
 # --- rendered seabed (simulator) ---------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_rendered_seabed_views_one_metre_apart_with_20_deg_yaw() -> None:
     """Two rendered stereo pairs over the simulator's seabed (coastal water, away from the
     objects), 1 m apart with a 20 deg heading change."""

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from vcrn.registration_kernels import (
+from vcrn.referencing.kernels import (
     NO_CANDIDATE_COST,
     all_pairs_nearest,
     descriptor_words,

@@ -13,19 +13,21 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from vcrn.commands import evaluate, navigate
+from vcrn.cli import evaluate, navigate
+from vcrn.core.geometry import exp_so3, inv_T, make_T
+from vcrn.core.trajectory import Trajectory
 from vcrn.datasets.formats import read_tum, write_tum
+from vcrn.datasets.sps import SpsModel, SpsObject
 from vcrn.errors import InputError
-from vcrn.geometry import exp_so3, inv_T, make_T
-from vcrn.navigator import NavigatorConfig
-from vcrn.report import PAPER_REFERENCES, paper_references
-from vcrn.run_assessment import assess_run, load_ground_truth
-from vcrn.runs import run_mission
-from vcrn.sps import SpsModel, SpsObject
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence
-from vcrn.trajectory import Trajectory
+from vcrn.evaluation.assessment import assess_run, load_ground_truth
+from vcrn.evaluation.report import PAPER_REFERENCES, paper_references
+from vcrn.navigation.config import Config, NavigatorConfig
+from vcrn.navigation.runner import run_mission
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence
 
-from asl_writer import write_asl
+from helpers.asl_writer import write_asl
+
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 CONFIG = WarpedTextureConfig(width=480, height=360, altitude=2.5, seed=4)
 NAV = NavigatorConfig(
@@ -80,8 +82,8 @@ def site(tmp_path_factory):
     )
     res, network = root / "res", root / "res" / "network.sqlite"
     res.mkdir()
-    run_mission(survey, network, None, res / "survey", "survey", config=NAV)
-    run_mission(near, network, None, res / "near", "inspection", config=NAV)
+    run_mission(survey, network, None, res / "survey", "survey", config=Config(navigator=NAV))
+    run_mission(near, network, None, res / "near", "inspection", config=Config(navigator=NAV))
     return root, res, network
 
 
@@ -172,7 +174,7 @@ def test_report_is_self_contained_and_its_markdown_twin_links_existing_pngs(eval
 
 
 def test_paper_roles_are_chosen_from_the_accepted_references():
-    from vcrn.evaluation import ReferenceRow
+    from vcrn.evaluation.position_errors import ReferenceRow
 
     rows = [
         ReferenceRow(0, "start-link", 1, 0.0, None, 0.01),

@@ -8,9 +8,11 @@ import pytest
 from vcrn.datasets import open_dataset
 from vcrn.datasets.formats import read_tum
 from vcrn.errors import InputError
-from vcrn.odometry import run_odometry, trajectory_of
-from vcrn.runs import run_mission
-from vcrn.synthetic import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
+from vcrn.navigation.runner import run_mission
+from vcrn.odometry.stereo_odometry import run_odometry, trajectory_of
+from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
+
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 
 def mission(folder, width=320, height=240, frames=4):

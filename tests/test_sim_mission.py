@@ -18,14 +18,15 @@ from pydantic import ValidationError
 
 from vcrn.datasets import open_dataset
 from vcrn.datasets.formats import read_asl_groundtruth, read_tum
+from vcrn.datasets.sps import load_sps_model
 from vcrn.errors import InputError
-from vcrn.sim.mission import OutputFolderError, simulate
+from vcrn.folders import OutputFolderError
+from vcrn.sim.mission import simulate
 from vcrn.sim.scenario import CalibrationError, Scenario, ScenarioError, load_scenario
 from vcrn.sim.scene import build_scene
 from vcrn.sim.trajectory import plan_run
-from vcrn.sps import load_sps_model
 
-from sim_fakes import FakeRenderer
+from helpers.sim_fakes import FakeRenderer
 
 SMALL_CAMERA = {"width": 96, "height": 72, "hfov_deg": 70.0, "baseline": 0.25, "fps": 10.0}
 
@@ -199,6 +200,7 @@ def test_asl_reader_reads_back_camera_and_ground_truth(scene, tmp_path):
     assert frame.left.shape == (72, 96) and frame.left.dtype == np.uint8
 
 
+@pytest.mark.slow
 def test_every_n_keeps_the_same_frames_fixes_and_noise_seeds(scene, tmp_path):
     scenario = small_scenario()
     _, full_renderers = run_small(scene, tmp_path / "all", scenario, runs=["survey"], with_depth=False)
@@ -227,6 +229,7 @@ def test_seed_changes_disturbances_and_noise_but_not_the_path(scene):
     assert np.abs(a.T_sps_cam[:, :3, 3] - c.T_sps_cam[:, :3, 3]).max() < 0.5
 
 
+@pytest.mark.slow
 def test_real_renderer_writes_real_images(scene, tmp_path):
     out = tmp_path / "SIM"
     scenario = small_scenario()
@@ -332,11 +335,12 @@ def test_failure_while_rendering_leaves_nothing_half_written(scene, tmp_path):
     assert_nothing_written(out)
 
 
+@pytest.mark.slow
 def test_cli_reports_bad_input_in_one_line_with_exit_status_2(tmp_path):
     out = tmp_path / "SIM"
     out.mkdir()
     (out / "keep.txt").write_text("x")
-    script = "from vcrn.cli import main; main()"
+    script = "from vcrn.cli.app import main; main()"
     result = subprocess.run(
         [sys.executable, "-c", script, "simulate", "--preset", "paper", "--out", str(out)],
         capture_output=True,

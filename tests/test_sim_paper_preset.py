@@ -1,4 +1,4 @@
-"""The built-in ``paper`` scenario has the properties of the paper's experiment (issue 3, item 4).
+"""The built-in ``paper`` scenario has the properties of the paper's experiment.
 
 Checked numerically on the planned full-rate trajectories over the real scene (no rendering):
 durations, the near and far starts, the long own leg of each working run, its two passes over
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vcrn.geometry import inv_T, make_T, transform_points
+from vcrn.core.geometry import inv_T, make_T, transform_points
 from vcrn.sim.coverage import footprint, overlap_fraction
 from vcrn.sim.scenario import load_preset
 from vcrn.sim.scene import build_scene
@@ -90,6 +90,7 @@ def _objects_in_stereo_view(planned, name: str) -> dict[str, np.ndarray]:
     return seen
 
 
+@pytest.mark.slow
 def test_durations_and_speed(planned):
     scenario, _, runs = planned
     durations = {name: traj.timestamps[-1] - traj.timestamps[0] for name, traj in runs.items()}

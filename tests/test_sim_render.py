@@ -6,14 +6,16 @@ import cv2
 import numpy as np
 import pytest
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import exp_so3, inv_T, make_T, transform_points
 from vcrn.errors import InputError
-from vcrn.geometry import exp_so3, inv_T, make_T, transform_points
 from vcrn.sim import render_gl
 from vcrn.sim.albedo_atlas import SLOTS_PER_SIDE, TILE, AlbedoAtlas, ground_box
 from vcrn.sim.render import make_renderer, right_camera_in_left
 from vcrn.sim.scene import build_scene
 from vcrn.sim.water import NOISE_FIELD, noise_field, noise_offset, post_process, water_model
+
+pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # camera looking straight down, image x along SPS +x
 CAMERA = StereoCamera.from_fov(1200, 900, 70.0, 0.25)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vcrn.geometry import transform_points
+from vcrn.core.geometry import transform_points
+from vcrn.datasets.sps import load_sps_model
 from vcrn.sim.objects import top_corners
 from vcrn.sim.scene import build_scene
 from vcrn.sim.texture import BLOCK_SIZE, SeabedTexture
-from vcrn.sps import load_sps_model
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from vcrn.sim.nav import simulate_nav
 from vcrn.sim.scenario import CameraConfig, NavNoise, RunConfig, ScenarioError
 from vcrn.sim.trajectory import filleted_path, plan_run
 
-from sim_fakes import FakeScene
+from helpers.sim_fakes import FakeScene
 
 CALM = {"sway_m": 0.0, "heave_m": 0.0, "roll_deg": 0.0, "pitch_deg": 0.0, "yaw_deg": 0.0}
 SCENE = FakeScene()

@@ -1,5 +1,5 @@
 """``python -m vcrn`` runs the command line."""
 
-from vcrn.cli import main
+from vcrn.cli.app import main
 
 main()

@@ -1,4 +1,4 @@
-"""Stereo dataset readers (KITTI odometry, EuRoC/ASL) and trajectory file formats."""
+"""Stereo dataset readers (KITTI odometry, EuRoC/ASL), trajectory file formats and the SPS model file."""
 
 from __future__ import annotations
 

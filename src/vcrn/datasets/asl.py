@@ -16,11 +16,11 @@ import cv2
 import numpy as np
 import yaml
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import inv_T, make_T
 from vcrn.datasets.base import StereoDataset, load_gray
 from vcrn.datasets.formats import read_asl_groundtruth
 from vcrn.errors import InputError
-from vcrn.geometry import inv_T, make_T
 
 GT_MAX_GAP_S = 0.1
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
+from vcrn.core.trajectory import Trajectory
 from vcrn.errors import InputError
-from vcrn.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from vcrn.core.geometry import T_from_tq, tq_from_T
+from vcrn.core.trajectory import Trajectory
 from vcrn.errors import InputError
-from vcrn.geometry import T_from_tq, tq_from_T
-from vcrn.trajectory import Trajectory
 
 KITTI_RATE_HZ = 10.0
 

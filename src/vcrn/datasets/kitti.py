@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
 from vcrn.datasets.base import StereoDataset, load_gray
 from vcrn.datasets.formats import KITTI_RATE_HZ, _load_rows, read_kitti_poses
 from vcrn.errors import InputError

@@ -16,8 +16,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon
 
+from vcrn.core.trajectory import Trajectory
 from vcrn.network.points import ReferencePoint, Run
-from vcrn.trajectory import Trajectory
 
 POINT_COLOURS = {"PR1": "tab:blue", "PR2": "tab:orange"}
 AXIS_NAMES = "xyz"

@@ -11,23 +11,41 @@ Poses follow the project convention: ``T_a_b`` maps b-coordinates into a.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from enum import StrEnum
 
 import numpy as np
 import shapely
 
-from vcrn.camera import StereoCamera
-from vcrn.geometry import transform_points
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import transform_points
 
-PointKind = Literal["PR1", "PR2"]
-RunKind = Literal["survey", "inspection"]
-LinkMethod = Literal["survey", "start-pair", "reference-point"]
 
-POINT_KINDS: tuple[str, ...] = ("PR1", "PR2")
-RUN_KINDS: tuple[str, ...] = ("survey", "inspection")
-LINK_METHODS: tuple[str, ...] = ("survey", "start-pair", "reference-point")
-"""How a run's ``T_w1_w2`` was found: ``survey`` (the run defines WCS1, identity), ``start-pair``
-(matching the two start stereo pairs, paper eq. 1), ``reference-point`` (at a PR1, eq. 2 and 8)."""
+class PointKind(StrEnum):
+    """A reference point: type 1 (seabed, pose in WCS1) or type 2 (also an object's frame)."""
+
+    PR1 = "PR1"
+    PR2 = "PR2"
+
+
+class RunKind(StrEnum):
+    """A survey defines WCS1; inspections link to it."""
+
+    SURVEY = "survey"
+    INSPECTION = "inspection"
+
+
+class LinkMethod(StrEnum):
+    """How a run's ``T_w1_w2`` was found: ``survey`` (the run defines WCS1, identity), ``start-pair``
+    (matching the two start stereo pairs, paper eq. 1), ``reference-point`` (at a PR1, eq. 2 and 8)."""
+
+    SURVEY = "survey"
+    START_PAIR = "start-pair"
+    REFERENCE_POINT = "reference-point"
+
+
+POINT_KINDS: tuple[str, ...] = tuple(PointKind)
+RUN_KINDS: tuple[str, ...] = tuple(RunKind)
+LINK_METHODS: tuple[str, ...] = tuple(LinkMethod)
 
 ORB_DESCRIPTOR_BYTES = 32
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -120,7 +138,7 @@ class FilmingParameters:
 
     ``footprint_xy`` (float64, (M, 2), M >= 3) is the footprint polygon in the x-y coordinates of
     the plane frame whose pose in WCS1 is ``T_w1_plane`` (its z axis is the plane's normal): the
-    convex hull of the frame's 3D points projected on the plane fitted to them (DESIGN.md).
+    convex hull of the frame's 3D points projected on the plane fitted to them.
     ``altitude_m`` is the camera's distance to that ground, when known.
     """
 

@@ -35,7 +35,7 @@ from types import TracebackType
 import cv2
 import numpy as np
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.network.points import (
     FilmingParameters,

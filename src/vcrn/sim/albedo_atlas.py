@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterable
 import moderngl
 import numpy as np
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
 
 PITCH = 0.0025  # metres per baked texel
 SLOT_TEXELS = 256  # a slot: the tile's SLOT_TEXELS - 2 content texels plus the border

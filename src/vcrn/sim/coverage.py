@@ -10,8 +10,8 @@ import numpy as np
 from shapely import MultiPoint, Polygon, union_all
 from shapely.geometry.base import BaseGeometry
 
-from vcrn.camera import StereoCamera
-from vcrn.sps import SpsObject
+from vcrn.core.camera import StereoCamera
+from vcrn.datasets.sps import SpsObject
 
 MIN_RAY_DESCENT = 1e-3
 

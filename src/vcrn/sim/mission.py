@@ -6,7 +6,6 @@ place at the end, so an interrupted or failed simulation never leaves a folder t
 
 from __future__ import annotations
 
-import os
 import shutil
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -14,10 +13,11 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
 from vcrn.errors import InputError
+from vcrn.folders import check_output_folder, replace_folder, staging_folder
+from vcrn.progress import progress_bar
 from vcrn.sim.nav import simulate_nav
 from vcrn.sim.overview import write_overview
 from vcrn.sim.scenario import Scenario, ScenarioError, WaterPreset
@@ -27,26 +27,12 @@ from vcrn.sim.writer import StereoImages, write_run
 FRAME_INDEX_STRIDE = 1_000_000
 
 
-class OutputFolderError(InputError):
-    """The output folder cannot be used (exists and is not empty, or is a file)."""
-
-
 @dataclass(frozen=True)
 class MissionSummary:
     """What a simulation wrote: the folder and the number of stereo frames per run."""
 
     out: Path
     frames: dict[str, int]
-
-
-def check_output_folder(out: Path, overwrite: bool) -> None:
-    """Refuse a file, or a non-empty folder unless ``overwrite``."""
-    if out.exists() and not out.is_dir():
-        raise OutputFolderError(f"{out}: output path exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise OutputFolderError(
-            f"{out}: output folder exists and is not empty (use --overwrite to replace it)"
-        )
 
 
 def _select_runs(scenario: Scenario, names: Sequence[str] | None) -> list[str]:
@@ -77,16 +63,6 @@ def _frames(
     for i, T in enumerate(T_sps_cam):
         yield renderer.render(T, frame_index=first_index + i * every)
         advance()
-
-
-def _replace_folder(tmp: Path, out: Path) -> None:
-    if out.exists():
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old)
-    else:
-        tmp.rename(out)
 
 
 def simulate(
@@ -131,21 +107,12 @@ def simulate(
     rate_hz = scenario.camera.fps / every
     run_index = {r.name: i for i, r in enumerate(scenario.runs)}
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
+    tmp = staging_folder(out)
     frames_written: dict[str, int] = {}
     try:
         scene.sps_model.save(tmp / "sps.yaml")
         (tmp / "scenario.yaml").write_text(yaml.safe_dump(scenario.model_dump(mode="json"), sort_keys=False))
-        columns = (
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-        )
-        with Progress(*columns, disable=not progress, transient=False) as bar:
+        with progress_bar(disable=not progress) as bar:
             renderer = renderer_factory(
                 scene, filming_camera, water=water, seed=seed, backend=backend, T_left_right=T_left_right
             )
@@ -175,7 +142,7 @@ def simulate(
             finally:
                 renderer.close()
         write_overview(tmp / "overview.png", scene, camera, list(trajectories.values()))
-        _replace_folder(tmp, out)
+        replace_folder(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vcrn.geometry import make_T
+from vcrn.core.geometry import make_T
 
 YELLOW = (0.85, 0.62, 0.06)
 GREY = (0.42, 0.43, 0.45)

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LightSource  # noqa: E402
 
-from vcrn.camera import StereoCamera  # noqa: E402
+from vcrn.core.camera import StereoCamera  # noqa: E402
 from vcrn.sim.coverage import covered_area, footprints, object_outline  # noqa: E402
 from vcrn.sim.trajectory import RunTrajectory, SceneGeometry  # noqa: E402
 
@@ -149,3 +149,28 @@ def write_overview(path: Path, scene: SceneGeometry, camera: StereoCamera, runs:
         fig.savefig(path)
     finally:
         plt.close(fig)
+
+
+class SceneBackdrop:
+    """A simulated site as the backdrop of a report's top views (``evaluation.plots.Backdrop``)."""
+
+    def __init__(self, scene: SceneGeometry) -> None:
+        self.scene = scene
+        self.extent = scene.extent
+
+    def draw(self, ax: plt.Axes, box: tuple[float, float, float, float]) -> None:
+        """The seafloor within ``box`` and every structure, in the SPS frame."""
+        draw_seafloor(ax, self.scene, box)
+        draw_objects(ax, self.scene)
+
+
+def scene_backdrop(sim_root: Path) -> SceneBackdrop | None:
+    """The site of a simulator output folder, rebuilt from its scenario's seed; None for a folder
+    without a scenario (not the simulator's)."""
+    from vcrn.sim.scenario import load_scenario
+    from vcrn.sim.scene import build_scene
+
+    scenario = sim_root / "scenario.yaml"
+    if not scenario.is_file():
+        return None
+    return SceneBackdrop(build_scene(load_scenario(scenario).seed))

@@ -13,9 +13,9 @@ from typing import Protocol
 
 import numpy as np
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import make_T
 from vcrn.errors import InputError
-from vcrn.geometry import make_T
 from vcrn.sim.scene import Scene
 from vcrn.sim.water import water_model
 

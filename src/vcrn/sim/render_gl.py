@@ -21,8 +21,8 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from vcrn.camera import StereoCamera
-from vcrn.geometry import inv_T
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import inv_T
 from vcrn.sim.albedo_atlas import AlbedoAtlas, ground_box
 from vcrn.sim.edge_tiles import TILE_PX, edge_tiles, feature_edges
 from vcrn.sim.render import StereoRender, check_pose

@@ -13,7 +13,7 @@ import numpy as np
 import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
 from vcrn.sim.render import StereoRender, check_pose
 from vcrn.sim.scene import Scene
 from vcrn.sim.water import WaterModel, post_process, vertex_light

@@ -38,9 +38,9 @@ from pydantic import (
     model_validator,
 )
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import exp_so3, make_T
 from vcrn.errors import InputError
-from vcrn.geometry import exp_so3, make_T
 from vcrn.yamlfile import load_yaml_model
 
 SCENARIO_VERSION = 1

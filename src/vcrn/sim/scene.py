@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vcrn.geometry import inv_T, make_T, transform_points
+from vcrn.core.geometry import inv_T, make_T, transform_points
+from vcrn.datasets.sps import SpsModel, SpsObject
 from vcrn.sim import objects as obj
 from vcrn.sim.texture import SeabedTexture, value_noise
-from vcrn.sps import SpsModel, SpsObject
 
 EXTENT = (-50.0, 50.0, -30.0, 30.0)
 GRID_STEP = 0.1  # metres

@@ -22,10 +22,10 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 from scipy.spatial.transform import Rotation
 
-from vcrn.geometry import make_T
+from vcrn.core.geometry import make_T
+from vcrn.core.trajectory import Trajectory
+from vcrn.datasets.sps import SpsModel, SpsObject
 from vcrn.sim.scenario import CameraConfig, Disturbance, ObjectAnchor, RunConfig, ScenarioError
-from vcrn.sps import SpsModel, SpsObject
-from vcrn.trajectory import Trajectory
 
 PATH_STEP_M = 0.02
 HEADING_SMOOTHING_S = 0.5

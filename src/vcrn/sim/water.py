@@ -27,7 +27,7 @@ from functools import cache
 import numpy as np
 from numba import njit, prange
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
 from vcrn.errors import InputError
 from vcrn.sim.texture import lowbias32
 

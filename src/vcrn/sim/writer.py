@@ -1,4 +1,4 @@
-"""ASL/EuRoC mission folder writer for one simulated run (layout: ``/work/shared/DESIGN.md``).
+"""ASL/EuRoC mission folder writer for one simulated run (layout: ``docs/formats.md``).
 
 ``run_dir/mav0/cam0|cam1/{data/<ns>.png, data.csv, sensor.yaml}``, optional
 ``mav0/depth0/data/<ns>.png`` (uint16 millimetres, 0 = nothing hit),
@@ -20,12 +20,12 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from vcrn.camera import StereoCamera
+from vcrn.core.camera import StereoCamera
+from vcrn.core.geometry import make_T, quat_xyzw_from_R
+from vcrn.core.trajectory import Trajectory
 from vcrn.datasets.formats import write_tum
-from vcrn.geometry import make_T, quat_xyzw_from_R
 from vcrn.sim.nav import NavFixes
 from vcrn.sim.scenario import NavNoise
-from vcrn.trajectory import Trajectory
 
 ASL_IMAGE_HEADER = "#timestamp [ns],filename"
 ASL_GROUNDTRUTH_HEADER = (

@@ -1,0 +1,1 @@
+"""The ``vcrn`` command line: one module per command group over the library."""

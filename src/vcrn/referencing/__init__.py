@@ -1,0 +1,1 @@
+"""Referencing: registering the current stereo pair to a stored reference point (PR1 / PR2)."""
