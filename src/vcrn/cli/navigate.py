@@ -3,6 +3,7 @@ network; the experiment also evaluates them against the simulator's ground truth
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
@@ -14,6 +15,7 @@ from vcrn.datasets import open_dataset
 from vcrn.evaluation.experiment import SURVEY_RUN, assess_experiment, run_experiment
 from vcrn.evaluation.report import write_evaluation
 from vcrn.navigation.config import Config
+from vcrn.navigation.kinds import RunKind
 from vcrn.navigation.runner import run_mission
 from vcrn.progress import console, progress_bar
 from vcrn.sim.overview import scene_backdrop
@@ -31,7 +33,7 @@ def _run(
     network: Path,
     sps: Path | None,
     out: Path,
-    kind: str,
+    kind: RunKind,
     step: int,
     overwrite: bool,
     config: Config,
@@ -57,32 +59,32 @@ def _run(
     )
 
 
-def survey_command(
-    mission: Mission,
-    network: Network,
-    out: Out,
-    sps: Sps = None,
-    step: Step = 1,
-    overwrite: Overwrite = False,
-    config: ConfigFile = None,
-    settings: Settings = None,
-) -> None:
-    """Survey run: VO from the start, PR1s on the initial segment, PR2s where objects are recognised."""
-    _run(mission, network, sps, out, "survey", step, overwrite, chosen_config(config, settings))
+def _navigate_command(kind: RunKind, help_text: str) -> Callable[..., None]:
+    """``vcrn survey`` or ``vcrn inspect``: the same options, another kind of run."""
+
+    def command(
+        mission: Mission,
+        network: Network,
+        out: Out,
+        sps: Sps = None,
+        step: Step = 1,
+        overwrite: Overwrite = False,
+        config: ConfigFile = None,
+        settings: Settings = None,
+    ) -> None:
+        _run(mission, network, sps, out, kind, step, overwrite, chosen_config(config, settings))
+
+    command.__doc__ = help_text
+    return command
 
 
-def inspect_command(
-    mission: Mission,
-    network: Network,
-    out: Out,
-    sps: Sps = None,
-    step: Step = 1,
-    overwrite: Overwrite = False,
-    config: ConfigFile = None,
-    settings: Settings = None,
-) -> None:
-    """Inspection run: link to the survey frame, reference PR1/PR2s, grow the network."""
-    _run(mission, network, sps, out, "inspection", step, overwrite, chosen_config(config, settings))
+survey_command = _navigate_command(
+    RunKind.SURVEY,
+    "Survey run: VO from the start, PR1s on the initial segment, PR2s where objects are recognised.",
+)
+inspect_command = _navigate_command(
+    RunKind.INSPECTION, "Inspection run: link to the survey frame, reference PR1/PR2s, grow the network."
+)
 
 
 def experiment_command(
