@@ -141,7 +141,7 @@ def test_left_right_size_differ(kitti_folder, tmp_path):
 
 
 def test_calibration_size_mismatch(tmp_path):
-    folder, _ = raw_stereo_folder(tmp_path, n=3)
+    folder, _ = raw_stereo_folder(tmp_path / "mission", n=3)  # the output goes beside it, not inside
     yaml_path = folder / "mav0" / "cam0" / "sensor.yaml"
     yaml_path.write_text(yaml_path.read_text().replace("resolution: [640, 480]", "resolution: [752, 480]"))
     (folder / "mav0" / "cam1" / "sensor.yaml").write_text(

@@ -90,6 +90,7 @@ def test_writes_the_asl_mission_layout(scene, tmp_path):
     summary, renderers = run_small(scene, out, every=2)
     assert siblings(out) == []  # the temporary folder was renamed into place
     assert sorted(p.name for p in out.iterdir()) == [
+        ".vcrn-output",  # the marker --overwrite looks for
         "near",
         "overview.png",
         "scenario.yaml",
@@ -283,7 +284,8 @@ def test_waypoint_outside_the_seafloor_is_refused(scene, tmp_path):
 def test_camera_under_the_seafloor_is_refused(scene, tmp_path):
     out = tmp_path / "SIM"
     with pytest.raises(ScenarioError, match="under the seafloor"):
-        run_small(scene, out, small_scenario(altitude_m=-1.0, object_clearance_m=-5.0))
+        scenario = small_scenario(altitude_m=0.3, object_clearance_m=-5.0, disturbance={"heave_m": 1.0})
+        run_small(scene, out, scenario, seed=1)
     assert_nothing_written(out)
 
 
@@ -303,16 +305,21 @@ def test_unknown_object_and_run_names_are_refused(scene, tmp_path):
     assert_nothing_written(out)
 
 
-def test_non_empty_output_folder_needs_overwrite(scene, tmp_path):
+def test_non_empty_output_folder_needs_overwrite_and_a_folder_vcrn_wrote(scene, tmp_path):
     out = tmp_path / "SIM"
     out.mkdir()
     (out / "keep.txt").write_text("precious")
     with pytest.raises(OutputFolderError, match="exists and is not empty"):
         run_small(scene, out)
+    with pytest.raises(OutputFolderError, match="not a folder vcrn wrote"):
+        run_small(scene, out, overwrite=True)
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
     assert siblings(out) == []
-    run_small(scene, out, overwrite=True)
-    assert not (out / "keep.txt").exists() and (out / "survey" / "groundtruth.tum").is_file()
+    (out / "keep.txt").unlink()
+    run_small(scene, out)
+    (out / "survey" / "groundtruth.tum").write_text("old")
+    run_small(scene, out, overwrite=True)  # a simulation of its own: replaced
+    assert (out / "survey" / "groundtruth.tum").read_text() != "old"
     assert siblings(out) == []
 
 

@@ -27,7 +27,7 @@ def simulate_command(
         WaterPreset | None, typer.Option("--water", help="Water: none, clear, coastal, turbid.")
     ] = None,
     every: Annotated[int, typer.Option("--every", help="Render every N-th frame.")] = 1,
-    seed: Annotated[int | None, typer.Option("--seed", help="Override the scenario's seed.")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", min=0, help="Override the scenario's seed.")] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace a non-empty output folder.")
     ] = False,

@@ -79,6 +79,28 @@ class StereoCamera:
         return np.asarray(z, dtype=float) ** 2 * sigma_disparity / self.bf
 
 
+FOCAL_RANGE_PX = (10.0, 100_000.0)
+"""Focal lengths of real cameras: a fisheye on a tiny sensor to a long lens on a large one."""
+BASELINE_RANGE_M = (0.005, 10.0)
+"""Stereo baselines of real rigs: a phone-sized pair to two cameras on a ship's boom or a car."""
+IMAGE_SIDE_RANGE_PX = (16, 20_000)
+"""Image sides a stereo matcher can work with, up to the largest sensors made."""
+
+
+def check_camera_bounds(camera: StereoCamera) -> None:
+    """``ValueError`` with the reason for a camera no real rig has, so that a reader refuses it
+    instead of letting odometry quietly return nothing (a 1e-5 m baseline turns every disparity
+    into infinite depth)."""
+    (f_lo, f_hi), (b_lo, b_hi), (s_lo, s_hi) = FOCAL_RANGE_PX, BASELINE_RANGE_M, IMAGE_SIDE_RANGE_PX
+    for name, f in (("fx", camera.fx), ("fy", camera.fy)):
+        if not f_lo <= f <= f_hi:
+            raise ValueError(f"focal length {name}={f:g} px is outside {f_lo:g}-{f_hi:g} px")
+    if not b_lo <= camera.baseline <= b_hi:
+        raise ValueError(f"stereo baseline {camera.baseline:g} m is outside {b_lo:g}-{b_hi:g} m")
+    if not (s_lo <= camera.width <= s_hi and s_lo <= camera.height <= s_hi):
+        raise ValueError(f"image size {camera.width}x{camera.height} px is outside {s_lo}-{s_hi} px a side")
+
+
 def ground_footprint(points_w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The patch of ground a frame saw: its 3D points (N, 3) in a world frame, projected on the
     plane fitted to them, and their convex hull there.

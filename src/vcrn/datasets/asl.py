@@ -8,6 +8,7 @@ with OpenCV; the dataset's camera frame is then the *rectified* left camera, and
 
 from __future__ import annotations
 
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,11 +19,16 @@ import yaml
 
 from vcrn.core.camera import StereoCamera
 from vcrn.core.geometry import inv_T, make_T
-from vcrn.datasets.base import StereoDataset, load_gray
+from vcrn.datasets.base import StereoDataset, dataset_camera, load_gray
 from vcrn.datasets.formats import read_asl_groundtruth
 from vcrn.errors import InputError
 
 GT_MAX_GAP_S = 0.1
+RIGID_TOLERANCE = 1e-3
+"""How far a ``T_BS`` may be from rigid (``R^T R`` from the identity, the last row from
+``[0, 0, 0, 1]``): matrices written to 4 decimals pass."""
+MAX_AXIS_ANGLE_DEG = 45.0
+"""The most two stereo cameras' optical axes may differ: beyond, their views hardly overlap."""
 
 
 def is_asl(path: Path) -> bool:
@@ -45,7 +51,8 @@ def read_sensor_yaml(path: Path) -> AslCamera:
     """Parse an EuRoC camera ``sensor.yaml`` (tolerates OpenCV's ``%YAML:1.0`` first line)."""
     if not path.is_file():
         raise InputError(f"{path}: camera calibration (sensor.yaml) not found")
-    text = "\n".join(line for line in path.read_text().splitlines() if not line.startswith("%YAML"))
+    lines = _read_text(path).splitlines()
+    text = "\n".join(line for line in lines if not line.startswith("%YAML"))
     try:
         data = yaml.safe_load(text)
         model = data.get("camera_model", "pinhole")
@@ -68,24 +75,66 @@ def read_sensor_yaml(path: Path) -> AslCamera:
         raise InputError(f"{path}: NaN or infinite value in camera calibration")
     if fu <= 0 or fv <= 0 or width <= 0 or height <= 0:
         raise InputError(f"{path}: focal lengths and resolution must be positive")
+    _check_rigid(path, T)
     K = np.array([[fu, 0, cu], [0, fv, cv], [0, 0, 1.0]])
     return AslCamera(K, distortion, T, width, height)
 
 
+def _check_rigid(path: Path, T: np.ndarray) -> None:
+    """``T_BS`` must be a rotation and a translation; anything else has no camera pose."""
+    R = T[:3, :3]
+    if np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > RIGID_TOLERANCE:
+        raise InputError(
+            f"{path}: T_BS is not a rigid transform (last row {T[3].tolist()}, not [0, 0, 0, 1])"
+        )
+    error = float(np.abs(R.T @ R - np.eye(3)).max())
+    if error > RIGID_TOLERANCE:
+        raise InputError(
+            f"{path}: T_BS is not a rigid transform (rotation not orthonormal: R^T R is off the "
+            f"identity by {error:.3g})"
+        )
+    if np.linalg.det(R) < 0:
+        raise InputError(f"{path}: T_BS is not a rigid transform (rotation is a mirror: determinant -1)")
+
+
+def _read_text(path: Path) -> str:
+    """A file's text; a binary file is an ``InputError`` naming it."""
+    try:
+        return path.read_text()
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from exc
+
+
 def read_image_list(csv_path: Path) -> dict[int, Path]:
-    """Timestamp (ns) -> image path from a camera ``data.csv``."""
+    """Timestamp (ns) -> image path from a camera ``data.csv``.
+
+    Each stamp once, each name inside the camera's ``data/`` folder: a name such as
+    ``../../x.png`` or ``/etc/x.png`` is refused (checked on the name, so that image files that
+    are symlinks into a store elsewhere, as git-annex makes them, still work).
+    """
     if not csv_path.is_file():
         raise InputError(f"{csv_path}: camera image list not found")
-    images = {}
-    for n, line in enumerate(csv_path.read_text().splitlines(), start=1):
+    images: dict[int, Path] = {}
+    line_of: dict[int, int] = {}
+    for n, line in enumerate(_read_text(csv_path).splitlines(), start=1):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
-        stamp, _, name = line.partition(",")
+        text_stamp, _, name = line.partition(",")
+        name = name.strip()
         try:
-            images[int(stamp)] = csv_path.parent / "data" / name.strip()
+            stamp = int(text_stamp)
         except ValueError as exc:
             raise InputError(f"{csv_path}:{n}: bad row {line[:60]!r}") from exc
+        if not name:
+            raise InputError(f"{csv_path}:{n}: no image name after timestamp {stamp}")
+        relative = Path(os.path.normpath(name))
+        if relative.is_absolute() or relative.parts[:1] == ("..",):
+            raise InputError(f"{csv_path}:{n}: image name {name[:60]!r} leaves the camera's data folder")
+        if stamp in line_of:
+            raise InputError(f"{csv_path}:{n}: timestamp {stamp} repeats line {line_of[stamp]}")
+        line_of[stamp] = n
+        images[stamp] = csv_path.parent / "data" / name
     return images
 
 
@@ -155,6 +204,10 @@ def _rectify(
     baseline = float(np.linalg.norm(t))
     if baseline <= 1e-6:
         raise InputError(f"{calib_path}: the two cameras' T_BS give a zero baseline")
+    _check_side_by_side(calib_path, R, t)
+    K = left.K
+    # the rig's bounds before any remap table of width x height is allocated
+    raw = dataset_camera(calib_path, K[0, 0], K[1, 1], K[0, 2], K[1, 2], baseline, left.width, left.height)
     ideal = (
         not np.any(left.distortion)
         and not np.any(right.distortion)
@@ -165,9 +218,7 @@ def _rectify(
         and t[0] < 0
     )
     if ideal:
-        K = left.K
-        camera = StereoCamera(K[0, 0], K[1, 1], K[0, 2], K[1, 2], baseline, left.width, left.height)
-        return camera, np.eye(4), None
+        return raw, np.eye(4), None
     size = (left.width, left.height)
     R1, R2, P1, P2, *_ = cv2.stereoRectify(
         left.K,
@@ -185,5 +236,29 @@ def _rectify(
         cv2.initUndistortRectifyMap(right.K, right.distortion, R2, P2, size, cv2.CV_16SC2),
     )
     rect_baseline = float(-P2[0, 3] / P2[0, 0])
-    camera = StereoCamera(P1[0, 0], P1[1, 1], P1[0, 2], P1[1, 2], rect_baseline, left.width, left.height)
+    camera = dataset_camera(
+        calib_path, P1[0, 0], P1[1, 1], P1[0, 2], P1[1, 2], rect_baseline, left.width, left.height
+    )
     return camera, make_T(R1.T), maps
+
+
+def _check_side_by_side(calib_path: Path, R_c1_c0: np.ndarray, t_c1_c0: np.ndarray) -> None:
+    """cam1 must look the same way as cam0 and sit to its right, mostly along cam0's x axis:
+    otherwise rectification turns the pair into nonsense (negative focal lengths or baselines)."""
+    axis_angle = float(np.degrees(np.arccos(np.clip(R_c1_c0[2, 2], -1.0, 1.0))))
+    if axis_angle > MAX_AXIS_ANGLE_DEG:
+        raise InputError(
+            f"{calib_path}: the two cameras' T_BS turn cam1's optical axis {axis_angle:.1f} deg from "
+            f"cam0's (a stereo pair looks the same way: at most {MAX_AXIS_ANGLE_DEG:g} deg)"
+        )
+    x, y, z = -R_c1_c0.T @ t_c1_c0  # cam1's centre in cam0's frame
+    if abs(x) <= max(abs(y), abs(z)):
+        raise InputError(
+            f"{calib_path}: the two cameras' T_BS put cam1 at ({x:.3f}, {y:.3f}, {z:.3f}) m from cam0, "
+            "not beside it along cam0's x axis (only side-by-side stereo is supported)"
+        )
+    if x < 0:
+        raise InputError(
+            f"{calib_path}: the two cameras' T_BS put cam1 {-x:.3f} m to the left of cam0, a negative "
+            "baseline (are cam0 and cam1 swapped?)"
+        )

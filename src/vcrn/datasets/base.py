@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vcrn.core.camera import StereoCamera
+from vcrn.core.camera import StereoCamera, check_camera_bounds
 from vcrn.core.trajectory import Trajectory
 from vcrn.errors import InputError
 
@@ -32,6 +32,19 @@ def load_gray(path: Path) -> np.ndarray:
     if image is None or image.size == 0:
         raise InputError(f"{path}: cannot decode image (corrupt or truncated file)")
     return image
+
+
+def dataset_camera(
+    calib_path: Path, fx: float, fy: float, cx: float, cy: float, baseline: float, width: int, height: int
+) -> StereoCamera:
+    """The ``StereoCamera`` a calibration file gives; an ``InputError`` naming the file if its
+    values are impossible or no real rig has them (``check_camera_bounds``)."""
+    try:
+        camera = StereoCamera(fx, fy, cx, cy, baseline, width, height)
+        check_camera_bounds(camera)
+    except ValueError as exc:
+        raise InputError(f"{calib_path}: {exc}") from exc
+    return camera
 
 
 class StereoDataset:

@@ -7,8 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vcrn.core.camera import StereoCamera
-from vcrn.datasets.base import StereoDataset, load_gray
+from vcrn.datasets.base import StereoDataset, dataset_camera, load_gray
 from vcrn.datasets.formats import KITTI_RATE_HZ, _load_rows, read_kitti_poses
 from vcrn.errors import InputError
 
@@ -25,9 +24,13 @@ def read_kitti_calib(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """P0 and P1 (3x4) from ``calib.txt``; lines may carry ``P0:`` labels or none."""
     if not path.is_file():
         raise InputError(f"{path}: calibration file not found")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a text file ({exc.reason} at byte {exc.start})") from exc
     matrices: dict[str, np.ndarray] = {}
     unlabelled = []
-    for n, line in enumerate(path.read_text().splitlines(), start=1):
+    for n, line in enumerate(text.splitlines(), start=1):
         line = line.strip()
         if not line:
             continue
@@ -73,18 +76,20 @@ class KittiDataset(StereoDataset):
             )
         self.right_files = [right_by_name[p.name] for p in self.left_files]
 
-        P0, P1 = read_kitti_calib(self.path / "calib.txt")
-        fx = P0[0, 0]
-        if fx <= 0:
-            raise InputError(f"{self.path / 'calib.txt'}: focal length must be positive, got {fx}")
-        baseline = (P0[0, 3] - P1[0, 3]) / P1[0, 0]
+        calib_path = self.path / "calib.txt"
+        P0, P1 = read_kitti_calib(calib_path)
+        for name, P in (("P0", P0), ("P1", P1)):
+            if P[0, 0] <= 0 or P[1, 1] <= 0:
+                raise InputError(
+                    f"{calib_path}: {name} focal lengths must be positive, got fx={P[0, 0]:g}, fy={P[1, 1]:g}"
+                )
+        # Python floats: an overflow becomes inf (refused below) without a numpy warning on stderr
+        baseline = (float(P0[0, 3]) - float(P1[0, 3])) / float(P1[0, 0])
         if baseline <= 0:
-            raise InputError(
-                f"{self.path / 'calib.txt'}: P1 gives a non-positive baseline ({baseline:.4f} m)"
-            )
+            raise InputError(f"{calib_path}: P1 gives a non-positive baseline ({baseline:.4f} m)")
         first = load_gray(self.left_files[0])
-        self.camera = StereoCamera(
-            fx, P0[1, 1], P0[0, 2], P0[1, 2], float(baseline), first.shape[1], first.shape[0]
+        self.camera = dataset_camera(
+            calib_path, P0[0, 0], P0[1, 1], P0[0, 2], P0[1, 2], baseline, first.shape[1], first.shape[0]
         )
 
         times_path = self.path / "times.txt"

@@ -18,8 +18,9 @@ YAML layout (metres, seconds, degrees; SPS frame, z up)::
           - {object: manifold, offset: [0, 1]}  # relative to an object's footprint centre
           - {object: manifold, offset: [0, -3], frame: object}  # offset along the object's axes
 
-Validated with pydantic (unknown keys are errors); every problem is one line naming the file.
-Checks that need the scene (waypoints on the seafloor, clearance) live in ``vcrn.sim.trajectory``.
+Validated with pydantic (unknown keys and non-finite numbers are errors, every number within
+what a real AUV and camera rig do); every problem is one line naming the file. Checks that need
+the scene (waypoints on the seafloor, clearance) live in ``vcrn.sim.trajectory``.
 """
 
 from __future__ import annotations
@@ -30,15 +31,17 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Discriminator,
     Field,
     Tag,
+    field_validator,
     model_validator,
 )
 
-from vcrn.core.camera import StereoCamera
+from vcrn.core.camera import BASELINE_RANGE_M, IMAGE_SIDE_RANGE_PX, StereoCamera, check_camera_bounds
 from vcrn.core.geometry import exp_so3, make_T
 from vcrn.errors import InputError
 from vcrn.yamlfile import load_yaml_model
@@ -46,6 +49,28 @@ from vcrn.yamlfile import load_yaml_model
 SCENARIO_VERSION = 1
 PRESETS_DIR = Path(__file__).parent / "presets"
 WaterPreset = Literal["none", "clear", "coastal", "turbid"]
+FPS_RANGE = (0.1, 100.0)
+SPEED_RANGE_MPS = (0.05, 5.0)
+ALTITUDE_RANGE_M = (0.3, 100.0)
+START_TIME_RANGE_S = (0.0, 9e9)
+MAX_RUN_FRAMES = 1_000_000
+"""Frames in one run at the full rate: 28 h at 10 fps; more is a typo (the plan is held in memory)."""
+
+
+def _in_range(value: float, bounds: tuple[float, float], unit: str, why: str) -> float:
+    """``value`` if it lies in ``bounds``; a ``ValueError`` saying why the range otherwise."""
+    low, high = bounds
+    if not low <= value <= high:
+        raise ValueError(f"{value:g} {unit} is outside {low:g}-{high:g} {unit} ({why})")
+    return value
+
+
+def _within(bounds: tuple[float, float], unit: str, why: str) -> AfterValidator:
+    """A field check: ``Annotated[float, _within(...)]``."""
+    return AfterValidator(lambda value: _in_range(value, bounds, unit, why))
+
+
+ImageSide = Annotated[int, _within(IMAGE_SIDE_RANGE_PX, "px", "what a stereo matcher works on")]
 
 
 class ScenarioError(InputError):
@@ -53,7 +78,7 @@ class ScenarioError(InputError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class CalibrationError(_Strict):
@@ -83,13 +108,21 @@ class CalibrationError(_Strict):
 class CameraConfig(_Strict):
     """The stereo rig: rectified pinhole pair, frame rate and mounting on the vehicle."""
 
-    width: int = Field(1200, gt=0)
-    height: int = Field(900, gt=0)
+    width: ImageSide = 1200
+    height: ImageSide = 900
     hfov_deg: float = Field(70.0, gt=0, lt=170)
-    baseline: float = Field(0.25, gt=0)
-    fps: float = Field(10.0, gt=0)
+    baseline: Annotated[float, _within(BASELINE_RANGE_M, "m", "a real stereo rig's baseline")] = 0.25
+    fps: Annotated[float, _within(FPS_RANGE, "fps", "what survey cameras record at")] = 10.0
     pitch_deg: float = Field(0.0, ge=-60, le=60, description="0 = straight down, + = tilted forward")
     calibration_error: CalibrationError = CalibrationError()
+
+    @model_validator(mode="after")
+    def _real_rig(self) -> CameraConfig:
+        try:
+            check_camera_bounds(self.stereo_camera())
+        except ValueError as exc:  # the focal length: the one bound no single field holds
+            raise ValueError(f"{exc} (from width {self.width} and hfov_deg {self.hfov_deg:g})") from exc
+        return self
 
     def stereo_camera(self) -> StereoCamera:
         """The rig as calibrated: the ``StereoCamera`` written into the mission's ``sensor.yaml``."""
@@ -151,12 +184,21 @@ class RunConfig(_Strict):
 
     name: str = Field(pattern=r"^[A-Za-z0-9_-]+$")
     waypoints: list[Waypoint] = Field(min_length=2)
-    speed_mps: float = Field(0.5, gt=0)
+    speed_mps: Annotated[float, _within(SPEED_RANGE_MPS, "m/s", "how fast an AUV flies")] = 0.5
     altitude_m: float | list[float] = 4.0
     object_clearance_m: float | list[float] = 3.0
     turn_radius_m: float = Field(2.5, gt=0)
-    start_time_s: float = Field(0.0, ge=0)
+    start_time_s: Annotated[
+        float, _within(START_TIME_RANGE_S, "s", "nanosecond timestamps must fit in 64 bits")
+    ] = 0.0
     disturbance: Disturbance = Disturbance()
+
+    @field_validator("altitude_m")
+    @classmethod
+    def _sensible_altitude(cls, value: float | list[float]) -> float | list[float]:
+        for altitude in value if isinstance(value, list) else [value]:
+            _in_range(altitude, ALTITUDE_RANGE_M, "m", "a camera survey's height above the seabed")
+        return value
 
     @model_validator(mode="after")
     def _profiles_match_waypoints(self) -> RunConfig:
@@ -171,7 +213,7 @@ class Scenario(_Strict):
     """A whole simulated mission: one scene, one rig, several runs."""
 
     version: int = SCENARIO_VERSION
-    seed: int = 0
+    seed: int = Field(0, ge=0)
     water: WaterPreset = "coastal"
     camera: CameraConfig = CameraConfig()
     nav: NavNoise = NavNoise()
@@ -185,7 +227,22 @@ class Scenario(_Strict):
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ValueError(f"duplicate run names: {', '.join(dupes)}")
+        for run in self.runs:
+            self._check_frame_count(run)
         return self
+
+    def _check_frame_count(self, run: RunConfig) -> None:
+        """Refuse a run of more than ``MAX_RUN_FRAMES`` frames; counted from the straight legs
+        between its waypoints where they are all x, y (object anchors need the scene)."""
+        if any(isinstance(w, ObjectAnchor) for w in run.waypoints):
+            return
+        length = float(np.linalg.norm(np.diff(np.asarray(run.waypoints), axis=0), axis=1).sum())
+        frames = int(np.floor(length / run.speed_mps * self.camera.fps + 1e-9)) + 1
+        if frames > MAX_RUN_FRAMES:
+            raise ValueError(
+                f"run {run.name!r}: {length:.0f} m at {run.speed_mps:g} m/s and {self.camera.fps:g} fps "
+                f"is {frames:,} frames (at most {MAX_RUN_FRAMES:,} a run)"
+            )
 
     def run(self, name: str) -> RunConfig:
         """The run with this name; ``ScenarioError`` naming the known runs otherwise."""
