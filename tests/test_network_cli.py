@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import sqlite3
-import subprocess
 import sys
 from pathlib import Path
 
@@ -17,7 +16,7 @@ import pytest
 from vcrn.cli import app as cli
 from vcrn.datasets.sps import SpsModel
 from vcrn.navigation.runner import run_mission
-from vcrn.network import SCHEMA_VERSION, NetworkStore, ReferencePoint
+from vcrn.network import SCHEMA_VERSION, NetworkStore
 from vcrn.network.plot import camera_down, top_view
 from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
 
@@ -26,7 +25,6 @@ from helpers.sim_fakes import FakeScene
 
 pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
 
-KILLED_SURVEY = Path(__file__).parent / "helpers" / "survey_killed_at_point.py"
 SURVEY_FRAMES = 16  # 0.3 m a frame: PR1s about every 1.2 m (the navigator's spacing is 1 m)
 
 
@@ -237,35 +235,3 @@ def test_a_matching_sps_model_is_accepted(net, site, vcrn, tmp_path) -> None:
     )
     assert code == 0, err
     assert (tmp_path / "r" / "summary.json").is_file()
-
-
-@pytest.mark.parametrize("mode", ["after-point", "inside-next-point"])
-def test_survey_killed_at_its_nth_point_leaves_exactly_n_points(site, tmp_path, mode) -> None:
-    n = 2
-    net, out = tmp_path / "killed.vcrn", tmp_path / "res"
-    args = [sys.executable, KILLED_SURVEY, n, mode, "--", site["survey"], "--network", net, "--out", out]
-    result = subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=120)
-    assert result.returncode == -9, result.stderr  # SIGKILL, not a normal exit
-    journal = net.with_name(net.name + "-journal")
-    assert journal.exists() == (mode == "inside-next-point")
-    assert not out.exists()  # results are written only at the end of a run
-    with NetworkStore.open(net) as store:  # rolls back a killed transaction, verifies the structure
-        assert [(r.name, r.kind) for r in store.runs()] == [("survey", "survey")]
-        assert store.reference_point_ids() == list(range(1, n + 1))
-        killed = list(store.reference_points())
-    assert not journal.exists()
-    with NetworkStore.open(site["network"], readonly=True) as complete:  # the same survey, not killed
-        assert len(complete.reference_point_ids(kind="PR1")) > n
-        for point in killed:
-            assert_same_point(complete.get_reference_point(point.id), point)
-
-
-def assert_same_point(a: ReferencePoint, b: ReferencePoint) -> None:
-    """The same point from two processes: equal fields, floats equal to rounding (the odometry's
-    last bits may differ between processes), descriptors exactly."""
-    for field in ("kind", "run_id", "position_index", "timestamp"):
-        assert getattr(a, field) == getattr(b, field), field
-    np.testing.assert_allclose(a.T_w1_pr, b.T_w1_pr, rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(a.features.descriptors, b.features.descriptors)
-    np.testing.assert_allclose(a.features.points_cam, b.features.points_cam, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(a.filming.footprint_xy, b.filming.footprint_xy, rtol=0, atol=1e-6)

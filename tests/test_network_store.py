@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import sqlite3
 import subprocess
 import sys
@@ -454,3 +455,30 @@ def test_thinned_features_keep_whole_rows_spread_over_the_frame() -> None:
     np.testing.assert_array_equal(kept.descriptors, features.descriptors[index])
     np.testing.assert_array_equal(kept.points_cam, features.points_cam[index])
     assert features.thinned(n) is features
+
+
+def _create(path: Path, barrier, results) -> None:
+    barrier.wait()
+    try:
+        NetworkStore.create(path).close()
+        results.put("created")
+    except Exception as exc:  # the loser's error is the result
+        results.put(str(exc))
+
+
+def test_two_processes_creating_one_network_never_lose_the_winners_file(tmp_path):
+    context = multiprocessing.get_context("fork")
+    for attempt in range(25):
+        path = tmp_path / f"net-{attempt}.sqlite"
+        barrier, results = context.Barrier(2), context.Queue()
+        workers = [context.Process(target=_create, args=(path, barrier, results)) for _ in range(2)]
+        for w in workers:
+            w.start()
+        for w in workers:
+            w.join(60)
+        outcomes = sorted(results.get(timeout=5) for _ in workers)
+        assert outcomes[0].endswith("already exists; refusing to overwrite a network"), outcomes
+        assert outcomes[1] == "created", outcomes
+        with NetworkStore.open(path) as store:  # the winner's file, whole
+            assert store.runs() == []
+        assert [p.name for p in tmp_path.iterdir() if p.name.startswith(f".net-{attempt}")] == []

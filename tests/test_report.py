@@ -216,16 +216,20 @@ def test_ground_truth_file_for_real_data_defines_wcs1_by_its_first_pose(site, tm
     assert run.network_aligned is not None and run.network_aligned.ape.rmse <= run.evaluation.network_w1.max()
 
 
-def test_existing_output_folder_is_refused_unless_overwrite(site, tmp_path):
+def test_existing_output_folder_is_refused_unless_overwrite_and_written_by_vcrn(site, tmp_path):
     _, res, _ = site
     out = tmp_path / "eval"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     result = cli(res / "near", "--out", out)
     assert isinstance(result.exception, InputError) and "exists" in str(result.exception)
-    assert (out / "keep.txt").read_text() == "mine"
-    assert cli(res / "near", "--out", out, "--overwrite").exit_code == 0
-    assert not (out / "keep.txt").exists() and (out / "evaluation.json").is_file()
+    result = cli(res / "near", "--out", out, "--overwrite")
+    assert isinstance(result.exception, InputError) and "not a folder vcrn wrote" in str(result.exception)
+    assert [p.name for p in out.iterdir()] == ["keep.txt"] and (out / "keep.txt").read_text() == "mine"
+    (out / "keep.txt").unlink()
+    assert cli(res / "near", "--out", out).exit_code == 0
+    assert cli(res / "near", "--out", out, "--overwrite").exit_code == 0  # its own evaluation
+    assert (out / "evaluation.json").is_file()
 
 
 def test_a_folder_that_is_not_a_result_is_refused(tmp_path):

@@ -3,8 +3,11 @@ progress bar."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
 
 console = Console(stderr=True)
 
@@ -20,3 +23,25 @@ def progress_bar(disable: bool = False) -> Progress:
         transient=False,
         disable=disable,
     )
+
+
+@contextmanager
+def progress_task(description: str, total: int) -> Iterator[Callable[..., None]]:
+    """One task's progress bar, shown from its first step on: a job refused before any work
+    ends with its one error line alone. Yields the function that advances it (any arguments are
+    ignored, so it serves as a per-position callback)."""
+    bar = progress_bar()
+    task: TaskID | None = None
+
+    def advance(*_: object) -> None:
+        nonlocal task
+        if task is None:
+            bar.start()
+            task = bar.add_task(description, total=total)
+        bar.advance(task)
+
+    try:
+        yield advance
+    finally:
+        if task is not None:
+            bar.stop()

@@ -1,12 +1,14 @@
-"""A real ``vcrn survey`` that kills itself at a fixed point of the run, for the kill test.
+"""A real ``vcrn survey`` or ``vcrn inspect`` that stops itself at a fixed point of the run, for
+the tests that a stopped run leaves the network as it was.
 
-    python tests/helpers/survey_killed_at_point.py N after-point|inside-next-point -- SURVEY ARGS...
+    python tests/helpers/stop_at_point.py SIGNAL STOP -- COMMAND ARGS...
 
-runs the command line (``vcrn survey SURVEY ARGS...``) with ``NetworkStore.add_reference_point``
-wrapped: right after the N-th point is stored (``after-point``), or inside the transaction of
-point N+1 with all its rows written, just before its COMMIT (``inside-next-point``; a tiny page
-cache makes SQLite spill the transaction's pages into the file first), the process sends itself
-SIGKILL. Nothing in the product changes; only this process's store method is wrapped.
+runs ``vcrn COMMAND ARGS...`` and sends itself SIGNAL (``KILL``, ``TERM`` or ``INT``) at STOP:
+``position:K`` right after the K-th position is navigated, ``point:N`` right after the N-th
+reference point is written, ``commit`` inside the run's final COMMIT with the transaction's pages
+already spilled into the file (a tiny page cache), so that SQLite must roll back from its journal,
+or ``create`` inside the creation of a new network. Nothing in the product changes; only this
+process's methods are wrapped.
 """
 
 from __future__ import annotations
@@ -16,39 +18,62 @@ import signal
 import sys
 
 from vcrn.cli import app as cli
+from vcrn.navigation.navigator import Navigator
 from vcrn.network.store import NetworkStore
 
-MODES = ("after-point", "inside-next-point")
 
+def stop_at(signum: int, stop: str) -> None:
+    """Wrap the method that reaches STOP so that the process signals itself there."""
+    where, _, count = stop.partition(":")
+    n = int(count or 0)
 
-def _kill_self() -> None:
-    os.kill(os.getpid(), signal.SIGKILL)
+    def signal_self(*_: object) -> None:
+        os.kill(os.getpid(), signum)
 
+    if where == "position":
+        process, done = Navigator.process, [0]
 
-def kill_at_point(n: int, mode: str) -> None:
-    """Wrap ``NetworkStore.add_reference_point`` so that the process dies at point ``n``."""
-    store_point = NetworkStore.add_reference_point
-    stored = 0
+        def counted_process(self: Navigator, frame):
+            estimate = process(self, frame)
+            done[0] += 1
+            if done[0] == n:
+                signal_self()
+            return estimate
 
-    def add_reference_point(store: NetworkStore, point):
-        nonlocal stored
-        if mode == "inside-next-point" and stored == n:
-            store._connection.execute("PRAGMA cache_size = 5")
-            store._connection.set_trace_callback(lambda sql: _kill_self() if sql == "COMMIT" else None)
-        point_id = store_point(store, point)
-        stored += 1
-        if mode == "after-point" and stored == n:
-            _kill_self()
-        return point_id
+        Navigator.process = counted_process
+    elif where == "point":
+        add, stored = NetworkStore.add_reference_point, [0]
 
-    NetworkStore.add_reference_point = add_reference_point
+        def counted_add(self: NetworkStore, point):
+            point_id = add(self, point)
+            stored[0] += 1
+            if stored[0] == n:
+                signal_self()
+            return point_id
+
+        NetworkStore.add_reference_point = counted_add
+    elif where in ("commit", "create"):
+        connect = NetworkStore._connect
+        trigger = "COMMIT" if where == "commit" else "CREATE TABLE runs"
+
+        def traced_connect(path, mode):
+            connection = connect(path, mode)
+            connection.execute("PRAGMA cache_size = 5")
+            connection.set_trace_callback(
+                lambda sql: signal_self() if sql.lstrip().startswith(trigger) else None
+            )
+            return connection
+
+        NetworkStore._connect = staticmethod(traced_connect)
+    else:
+        raise SystemExit(__doc__)
 
 
 if __name__ == "__main__":
-    count, mode, separator, *survey_args = sys.argv[1:]
-    if mode not in MODES or separator != "--":
+    name, stop, separator, *command = sys.argv[1:]
+    if separator != "--" or name not in ("KILL", "TERM", "INT"):
         raise SystemExit(__doc__)
-    kill_at_point(int(count), mode)
-    sys.argv = ["vcrn", "survey", *survey_args]
+    stop_at(getattr(signal, f"SIG{name}"), stop)
+    sys.argv = ["vcrn", *command]
     cli.main()
-    raise SystemExit("the survey ended before the kill point")
+    raise SystemExit("the command ended before its stop point")

@@ -15,7 +15,7 @@ from vcrn.errors import InputError
 from vcrn.evaluation.assessment import assess_run, check_result_folder, load_ground_truth
 from vcrn.evaluation.report import write_evaluation
 from vcrn.folders import fresh_output_folder
-from vcrn.progress import console, progress_bar
+from vcrn.progress import console, progress_task
 from vcrn.sim.overview import scene_backdrop
 
 
@@ -53,7 +53,10 @@ def evaluate_command(
     reference points' true errors, timings; says what is missing where an input is."""
     check_result_folder(result)
     out = out or result / "evaluation"
-    fresh_output_folder(out, overwrite, inputs=[result])
+    network = network or default_network(result)
+    missions = [p for p in (gt, survey_gt, mission) if p is not None and p.is_dir()]
+    held = [p for p in (gt, survey_gt, network) if p is not None and p.is_file()]
+    fresh_output_folder(out, overwrite, inputs=missions + held, holders=[result])
     truth = load_ground_truth(gt) if gt is not None else None
     if gt is not None and truth is None:
         console.print(f"[yellow]{gt}: no ground truth in this folder")
@@ -61,16 +64,12 @@ def evaluate_command(
     if survey_gt is not None and survey is None:
         raise InputError(f"{survey_gt}: no ground truth in this folder")
     images = open_dataset(mission) if mission is not None else None
-    network = network or default_network(result)
     if (result / "trajectory_vo.tum").is_file():  # the navigator wrote its plain VO chain
         run = assess_run(result, truth, survey, network, vo_dataset=images)
     else:
         total = len(json.loads((result / "positions.json").read_text()))
-        with progress_bar() as bar:
-            task = bar.add_task(f"plain VO {result.name}", total=total)
-            run = assess_run(
-                result, truth, survey, network, vo_dataset=images, on_vo_position=lambda: bar.advance(task)
-            )
+        with progress_task(f"plain VO {result.name}", total) as advance:
+            run = assess_run(result, truth, survey, network, vo_dataset=images, on_vo_position=advance)
     print_runs([run])
     settings = {"result": str(result), "ground truth": str(gt), "survey ground truth": str(survey_gt)}
     backdrop = scene_backdrop(truth.sim_root) if truth is not None and truth.sim_root is not None else None

@@ -17,7 +17,7 @@ from vcrn.evaluation.report import write_evaluation
 from vcrn.navigation.config import Config
 from vcrn.navigation.kinds import RunKind
 from vcrn.navigation.runner import run_mission
-from vcrn.progress import console, progress_bar
+from vcrn.progress import console, progress_task
 from vcrn.sim.overview import scene_backdrop
 
 Mission = Annotated[Path, typer.Argument(help="Mission folder (ASL/EuRoC or KITTI).")]
@@ -39,11 +39,8 @@ def _run(
     config: Config,
 ) -> None:
     total = len(range(0, len(open_dataset(mission)), step))
-    with progress_bar() as bar:
-        task = bar.add_task(f"{kind} {mission.name}", total=total)
-        summary = run_mission(
-            mission, network, sps, out, kind, step, overwrite, config, on_position=lambda _: bar.advance(task)
-        )
+    with progress_task(f"{kind} {mission.name}", total) as advance:
+        summary = run_mission(mission, network, sps, out, kind, step, overwrite, config, on_position=advance)
     table = Table(title=f"{kind} {mission.name} -> {out}")
     table.add_column("reference")
     table.add_column("accepted", justify="right")
@@ -99,14 +96,13 @@ def experiment_command(
     evaluation.json and the report."""
     names = tuple(r for r in runs.split(",") if r)
     total = sum(len(open_dataset(sim / n)) for n in (SURVEY_RUN, *names))
-    with progress_bar() as bar:
-        task = bar.add_task("experiment", total=total)
+    with progress_task("experiment", total) as advance:
         results = run_experiment(
             sim,
             out,
             names,
             chosen_config(config, settings),
-            on_position=lambda _: bar.advance(task),
+            on_position=advance,
             overwrite=overwrite,
         )
     assessed = assess_experiment(sim, out, names, results)

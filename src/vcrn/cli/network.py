@@ -1,7 +1,8 @@
-"""``vcrn network show`` and ``vcrn network plot``: look into a reference network file.
+"""``vcrn network show`` and ``plot`` look into a reference network file; ``remove-run`` takes a
+run out of it.
 
-Both open the network read-only: they never change the file, and a file they cannot use (not a
-network, corrupt, truncated, of a newer schema) ends in one error line naming it.
+``show`` and ``plot`` open the network read-only: they never change the file. A file a command
+cannot use (not a network, corrupt, truncated, of a newer schema) ends in one error line naming it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from rich.table import Table
 
 from vcrn.datasets.formats import read_tum
 from vcrn.errors import InputError
+from vcrn.folders import check_output_file
 from vcrn.network.points import ReferencePoint
 from vcrn.network.store import NetworkStore
 
@@ -116,8 +118,7 @@ def plot_command(
     """Map of the PR1/PR2 footprints over the runs' paths (WCS1, top view), as a PNG."""
     from vcrn.network.plot import plot_network  # matplotlib only when plotting
 
-    if not out.parent.is_dir():
-        raise InputError(f"{out.parent}: output folder does not exist")
+    check_output_file(out, inputs=[network])
     trajectories = {}
     for path in trajectory or []:
         if path.is_file() and path.stat().st_size == 0:
@@ -131,9 +132,28 @@ def plot_command(
     print(f"{len(points)} reference points of {len(runs)} runs (WCS1 {'xyz'[a]}-{'xyz'[b]} view) -> {out}")
 
 
+def remove_run_command(
+    network: NetworkFile,
+    name: Annotated[str, typer.Argument(help="The run to remove (its mission folder's name).")],
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Really remove it: the run and every point it formed.")
+    ] = False,
+) -> None:
+    """Remove a run and the reference points it formed, in one transaction (a survey only as the
+    last run; a run only while no other run is linked at one of its points)."""
+    if not yes:
+        raise InputError(f"{network}: removing run {name!r} deletes it and its points; add --yes to do it")
+    with NetworkStore.open(network) as store:
+        removed = store.remove_run(name)
+    print(f"removed run {name!r} and its {removed} reference points from {network}")
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``vcrn network show`` and ``vcrn network plot``."""
-    network_app = typer.Typer(no_args_is_help=True, help="Look into a reference network file.")
+    """Add ``vcrn network show``, ``plot`` and ``remove-run``."""
+    network_app = typer.Typer(
+        no_args_is_help=True, help="Look into a reference network file, or remove a run."
+    )
     network_app.command("show")(show_command)
     network_app.command("plot")(plot_command)
+    network_app.command("remove-run")(remove_run_command)
     app.add_typer(network_app, name="network")

@@ -13,10 +13,9 @@ from vcrn.cli.common import ConfigFile, Settings, chosen_config
 from vcrn.config import dump_config
 from vcrn.datasets import open_dataset
 from vcrn.datasets.formats import write_trajectory
-from vcrn.errors import InputError
-from vcrn.folders import check_output_folder
+from vcrn.folders import check_output_file, fresh_output_folder
 from vcrn.odometry.stereo_odometry import OdometryStep, run_odometry, trajectory_of
-from vcrn.progress import console, progress_bar
+from vcrn.progress import console, progress_task
 from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
 
 
@@ -37,20 +36,18 @@ def odometry_command(
     chosen = chosen_config(config, settings)
     cv2.setNumThreads(threads)
     ds = open_dataset(dataset)
-    if not out.parent.is_dir():
-        raise InputError(f"{out.parent}: output folder does not exist")
+    check_output_file(out, inputs=[dataset])
     total = len(range(0, len(ds), step))
     if max_frames is not None:
         total = min(total, max_frames)
     steps: list[OdometryStep] = []
-    with progress_bar() as bar:
-        task = bar.add_task(f"odometry {dataset.name}", total=total)
+    with progress_task(f"odometry {dataset.name}", total) as advance:
         for s in run_odometry(ds, chosen.odometry, step=step, max_frames=max_frames):
             s.features = None  # the trajectory is all we keep; features would grow memory per position
             steps.append(s)
             if s.status == "failed":
                 console.print(f"[yellow]position {s.index}: tracking failed ({s.reason}); pose predicted")
-            bar.advance(task)
+            advance()
     traj = trajectory_of(steps)
     write_trajectory(out, traj, fmt)
     out.with_name(f"{out.stem}.config.yaml").write_text(dump_config(chosen))
@@ -69,7 +66,7 @@ def synthetic_command(
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Write into a non-empty folder.")] = False,
 ) -> None:
     """Write a short 1200x900 stereo sequence over a real gravel texture, with ground truth."""
-    check_output_folder(out, overwrite)
+    fresh_output_folder(out, overwrite)
     seq = WarpedTextureSequence(WarpedTextureConfig(frames=frames, seed=seed))
     write_kitti_folder(seq, out)
     print(f"wrote {frames} stereo pairs with ground truth -> {out}")

@@ -13,7 +13,7 @@ from vcrn.evaluation.experiment import SURVEY_RUN, assess_experiment, run_experi
 from vcrn.evaluation.report import write_evaluation
 from vcrn.folders import fresh_output_folder
 from vcrn.navigation.config import Config, write_config
-from vcrn.progress import progress_bar
+from vcrn.progress import progress_task
 from vcrn.sim.mission import simulate
 from vcrn.sim.overview import scene_backdrop
 from vcrn.sim.scenario import load_preset
@@ -53,11 +53,8 @@ def run_demo(
         scenario, sim, runs=list(names), every=settings.every, with_depth=False, source=f"preset {PRESET}"
     )
     sizes = {n: len(open_dataset(sim / n)) for n in names}
-    with progress_bar() as bar:
-        nav = bar.add_task("navigate survey + working runs", total=sum(sizes.values()))
-        evaluations = run_experiment(
-            sim, results, WORKING_RUNS, config, on_position=lambda _: bar.advance(nav)
-        )
+    with progress_task("navigate survey + working runs", sum(sizes.values())) as advance:
+        evaluations = run_experiment(sim, results, WORKING_RUNS, config, on_position=advance)
     runs = assess_experiment(sim, results, WORKING_RUNS, evaluations)
     report_settings = {
         "scenario": f"built-in preset '{PRESET}' (runs {', '.join(names)})",

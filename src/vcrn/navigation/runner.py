@@ -4,6 +4,7 @@ trajectories (WCS2, WCS1, SPS, and the plain VO chain), ``events.jsonl`` and ``s
 from __future__ import annotations
 
 import json
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -34,26 +35,41 @@ def run_mission(
     config: Config | None = None,
     on_position: Callable[[PositionEstimate], None] | None = None,
 ) -> dict:
-    """Navigate one run and write its results, ``config.yaml`` with them; returns the summary."""
+    """Navigate one run and write its results, ``config.yaml`` with them; returns the summary.
+
+    The run and the points it forms reach the network in one transaction, committed only once
+    the results are written (into a staging folder that then replaces ``out``): a run that fails
+    or is stopped leaves the network and ``out`` as they were. A survey that creates the network
+    and fails removes it again.
+    """
     config = config or Config()
     check_output_folder(out, overwrite, inputs=[mission, network])
     dataset = open_dataset(mission)
     sps = load_sps_model(sps_path) if sps_path is not None else None
     nav = read_nav_fixes(mission)
-    if kind == RunKind.SURVEY and not network.exists():
-        store = NetworkStore.create(network)
-    else:
-        store = NetworkStore.open(network)
-    with store:
-        _check_compatible(store, network, dataset.camera, sps, kind, mission.name)
-        navigator = Navigator(store, dataset.camera, sps, mission.name, kind, nav, config)
-        for i in range(0, len(dataset), step):
-            estimate = navigator.process(dataset[i])
-            if on_position is not None:
-                on_position(estimate)
-        run = store.get_run(navigator.run.id)
-        summary = _summary(navigator, run.link_method, kind)
-    _write(out, navigator, run.T_w1_w2, summary, config)
+    created = kind == RunKind.SURVEY and not network.exists()
+    store = NetworkStore.create(network) if created else NetworkStore.open(network)
+    staged = None
+    try:
+        with store:
+            _check_compatible(store, network, dataset.camera, sps, kind, mission.name)
+            staged = staging_folder(out)
+            with store.transaction(f"store run {mission.name!r}"):
+                navigator = Navigator(store, dataset.camera, sps, mission.name, kind, nav, config)
+                for i in range(0, len(dataset), step):
+                    estimate = navigator.process(dataset[i])
+                    if on_position is not None:
+                        on_position(estimate)
+                run = store.get_run(navigator.run.id)
+                summary = _summary(navigator, run.link_method, kind)
+                _write(staged, navigator, run.T_w1_w2, summary, config)
+        replace_folder(staged, out)
+    except BaseException:
+        if staged is not None:
+            shutil.rmtree(staged, ignore_errors=True)
+        if created:
+            network.unlink(missing_ok=True)
+        raise
     return summary
 
 
@@ -106,9 +122,8 @@ def _summary(nav: Navigator, link_method: str | None, kind: str) -> dict:
     }
 
 
-def _write(out: Path, nav: Navigator, T_w1_w2: np.ndarray | None, summary: dict, config: Config) -> None:
-    """Write into a temporary sibling folder and rename it: nothing half-written looks complete."""
-    tmp = staging_folder(out)
+def _write(tmp: Path, nav: Navigator, T_w1_w2: np.ndarray | None, summary: dict, config: Config) -> None:
+    """The result files, into the staging folder ``tmp``."""
     est = nav.estimates
     t = np.array([e.timestamp for e in est])
     if T_w1_w2 is not None:
@@ -132,4 +147,3 @@ def _write(out: Path, nav: Navigator, T_w1_w2: np.ndarray | None, summary: dict,
     (tmp / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in nav.events))
     (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
     write_config(config, tmp)
-    replace_folder(tmp, out)

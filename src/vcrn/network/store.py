@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sqlite3
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
@@ -205,27 +207,46 @@ class NetworkStore:
 
     @classmethod
     def create(cls, path: str | Path) -> NetworkStore:
-        """A new, empty network at ``path``; refuses to overwrite an existing file."""
+        """A new, empty network at ``path``; refuses an existing file.
+
+        The schema is written into a hidden file beside ``path`` and linked to ``path`` only when
+        complete, which fails if ``path`` exists meanwhile: a killed creation leaves no network
+        file, and of two processes creating the same network one wins and the other is refused,
+        never deleting the winner's file.
+        """
         path = Path(path)
         if path.exists():
             raise NetworkFileError(f"{path}: already exists; refusing to overwrite a network")
         if not path.parent.is_dir():
             raise NetworkFileError(f"{path}: directory {path.parent} does not exist")
-        connection = cls._connect(path, "rwc")
-        store = cls(path, connection, readonly=False)
         try:
-            store._set_durable_writes()
-            with store._transaction("create the network"):
-                for statement in _SCHEMA.split(";"):
-                    if statement.strip():
-                        connection.execute(statement)
-                connection.execute(f"PRAGMA application_id = {APPLICATION_ID}")
-                connection.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-        except BaseException:
-            connection.close()
-            path.unlink(missing_ok=True)
-            raise
-        return store
+            fd, name = tempfile.mkstemp(prefix=f".{path.name}.creating-", dir=path.parent)
+        except OSError as exc:
+            raise NetworkFileError(f"{path}: cannot create the network ({exc.strerror})") from exc
+        os.close(fd)
+        staged = Path(name)
+        try:
+            connection = cls._connect(staged, "rw")
+            try:
+                store = cls(staged, connection, readonly=False)
+                store._set_durable_writes()
+                with store._transaction("create the network"):
+                    for statement in _SCHEMA.split(";"):
+                        if statement.strip():
+                            connection.execute(statement)
+                    connection.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                    connection.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            finally:
+                connection.close()
+            try:
+                os.link(staged, path)
+            except FileExistsError:
+                raise NetworkFileError(f"{path}: already exists; refusing to overwrite a network") from None
+            except OSError as exc:
+                raise NetworkFileError(f"{path}: cannot create the network ({exc.strerror})") from exc
+        finally:
+            staged.unlink(missing_ok=True)
+        return cls.open(path, verify=False)
 
     @classmethod
     def open(cls, path: str | Path, *, readonly: bool = False, verify: bool = True) -> NetworkStore:
@@ -240,6 +261,11 @@ class NetworkStore:
         if not path.is_file():
             raise NetworkFileError(f"{path}: network file not found")
         if path.stat().st_size == 0:
+            if path.with_name(path.name + "-journal").exists():
+                raise NetworkFileError(
+                    f"{path}: an empty file left by a network creation that was stopped; delete it and "
+                    f"{path.name}-journal, then run the survey again"
+                )
             raise NetworkFileError(f"{path}: not a vcrn network (empty file)")
         connection = cls._connect(path, "ro" if readonly else "rw")
         try:
@@ -347,17 +373,45 @@ class NetworkStore:
 
     @contextmanager
     def _transaction(self, action: str) -> Iterator[sqlite3.Connection]:
-        """One write transaction: committed whole, or rolled back on any error."""
+        """One write: committed whole, or rolled back on any error. Inside ``transaction`` it is
+        a savepoint of that transaction instead, committed only with it."""
         if self.readonly:
             raise NetworkFileError(f"{self.path}: opened read-only, cannot {action}")
+        nested = self._connection.in_transaction
+        begin, commit, undo = (
+            ("SAVEPOINT write", "RELEASE write", ("ROLLBACK TO write", "RELEASE write"))
+            if nested
+            else ("BEGIN IMMEDIATE", "COMMIT", ("ROLLBACK",))
+        )
         with self._file_errors(action):
-            self._connection.execute("BEGIN IMMEDIATE")
+            self._connection.execute(begin)
             try:
                 yield self._connection
             except BaseException:
                 if self._connection.in_transaction:
-                    self._connection.execute("ROLLBACK")
+                    for statement in undo:
+                        self._connection.execute(statement)
                 raise
+            self._connection.execute(commit)
+
+    @contextmanager
+    def transaction(self, action: str) -> Iterator[None]:
+        """Everything written inside is one transaction: stored together when the block ends, or
+        not at all when it raises or the process dies (the network is then as it was). A run is
+        written this way, so that a failed or stopped run leaves no trace."""
+        if self.readonly:
+            raise NetworkFileError(f"{self.path}: opened read-only, cannot {action}")
+        if self._connection.in_transaction:
+            raise RuntimeError(f"{self.path}: a transaction is open already")
+        with self._file_errors(action):
+            self._connection.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            if self._connection.in_transaction:
+                self._connection.execute("ROLLBACK")
+            raise
+        with self._file_errors(action):
             self._connection.execute("COMMIT")
 
     # Runs
@@ -428,6 +482,48 @@ class NetworkStore:
         with self._file_errors("read the runs"):
             rows = self._connection.execute(f"SELECT {_RUN_COLUMNS} FROM runs ORDER BY id").fetchall()
         return [self._run_from_row(row) for row in rows]
+
+    def remove_run(self, name: str) -> int:
+        """Delete the run ``name`` and every point it formed, in one transaction; returns how many
+        points went. The survey goes only as the last run (the others live in its frame), and a
+        run goes only while no other run is linked to WCS1 at one of its points."""
+        with self._transaction(f"remove run {name!r}") as db:
+            row = db.execute("SELECT id, kind FROM runs WHERE name = ?", (name,)).fetchone()
+            if row is None:
+                known = ", ".join(r[0] for r in db.execute("SELECT name FROM runs ORDER BY id")) or "none"
+                raise NetworkFileError(f"{self.path}: no run named {name!r} (runs: {known})")
+            run_id, kind = row
+            others = [r[0] for r in db.execute("SELECT name FROM runs WHERE id != ? ORDER BY id", (run_id,))]
+            if kind == "survey" and others:
+                raise NetworkFileError(
+                    f"{self.path}: {name!r} is the survey that {len(others)} other runs are linked to; "
+                    f"remove them first ({', '.join(others)})"
+                )
+            linked = [
+                r[0]
+                for r in db.execute(
+                    "SELECT name FROM runs WHERE id != ? AND link_point_id IN "
+                    "(SELECT id FROM reference_points WHERE run_id = ?)",
+                    (run_id, run_id),
+                )
+            ]
+            if linked:
+                raise NetworkFileError(
+                    f"{self.path}: run {', '.join(map(repr, linked))} is linked at a point of {name!r}; "
+                    "remove it first"
+                )
+            points = "SELECT id FROM reference_points WHERE run_id = ?"
+            for table, column in (
+                ("point_arrays", "point_id"),
+                ("stereo_pairs", "point_id"),
+                ("w1_index", "id"),
+                ("rough_index", "id"),
+            ):
+                db.execute(f"DELETE FROM {table} WHERE {column} IN ({points})", (run_id,))
+            db.execute("UPDATE runs SET link_point_id = NULL WHERE id = ?", (run_id,))
+            removed = db.execute("DELETE FROM reference_points WHERE run_id = ?", (run_id,)).rowcount
+            db.execute("DELETE FROM runs WHERE id = ?", (run_id,))
+            return int(removed)
 
     def _run_from_row(self, row: tuple) -> Run:
         run_id, name, kind, T_w1_w2, method, position_index, point_id = row
