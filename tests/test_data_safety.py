@@ -17,7 +17,7 @@ from vcrn.network.store import NetworkStore
 from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
 
 from helpers.cli import run_vcrn as vcrn
-from helpers.files import folder_state, network_dump
+from helpers.files import folder_state, network_copy, network_dump
 
 STOP = Path(__file__).parent / "helpers" / "stop_at_point.py"
 pytestmark = pytest.mark.slow  # real runs, and the refusals on their site: not the inner loop
@@ -61,10 +61,7 @@ def site(tmp_path_factory) -> dict[str, Path]:
 @pytest.fixture
 def net(site, tmp_path) -> Path:
     """A copy of the surveyed network, alone in its folder."""
-    path = tmp_path / "net" / "site.sqlite"
-    path.parent.mkdir()
-    shutil.copyfile(site["network"], path)
-    return path
+    return network_copy(site["network"], tmp_path / "net")
 
 
 def test_a_result_folder_that_holds_the_network_is_refused(site, net):

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import dataclasses
-import shutil
 import sqlite3
 import sys
 from pathlib import Path
@@ -20,7 +19,7 @@ from vcrn.network import SCHEMA_VERSION, NetworkStore
 from vcrn.network.plot import camera_down, top_view
 from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, write_kitti_folder
 
-from helpers.files import file_state
+from helpers.files import file_state, network_copy
 from helpers.sim_fakes import FakeScene
 
 pytestmark = pytest.mark.slow  # the inner loop (-m 'not slow') leaves these out
@@ -67,10 +66,7 @@ def site(tmp_path_factory) -> dict[str, Path]:
 @pytest.fixture
 def net(site, tmp_path) -> Path:
     """A copy of the site's network, alone in its folder."""
-    path = tmp_path / "net" / "site.vcrn"
-    path.parent.mkdir()
-    shutil.copyfile(site["network"], path)
-    return path
+    return network_copy(site["network"], tmp_path / "net")
 
 
 @pytest.fixture

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
 from contextlib import closing
 from pathlib import Path
@@ -29,3 +30,9 @@ def network_dump(path: Path) -> dict[str, list[tuple]]:
             r[0] for r in db.execute("SELECT name FROM sqlite_schema WHERE type = 'table' ORDER BY name")
         ]
         return {t: db.execute(f'SELECT * FROM "{t}" ORDER BY 1').fetchall() for t in tables}
+
+
+def network_copy(network: Path, folder: Path) -> Path:
+    """A copy of ``network`` alone in the new ``folder``, for a test to change or keep."""
+    folder.mkdir()
+    return Path(shutil.copyfile(network, folder / network.name))

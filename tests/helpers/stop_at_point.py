@@ -30,28 +30,22 @@ def stop_at(signum: int, stop: str) -> None:
     def signal_self(*_: object) -> None:
         os.kill(os.getpid(), signum)
 
+    def signal_after_calls(cls: type, method_name: str) -> None:
+        method, calls = getattr(cls, method_name), [0]
+
+        def counted(self, *args):
+            result = method(self, *args)
+            calls[0] += 1
+            if calls[0] == n:
+                signal_self()
+            return result
+
+        setattr(cls, method_name, counted)
+
     if where == "position":
-        process, done = Navigator.process, [0]
-
-        def counted_process(self: Navigator, frame):
-            estimate = process(self, frame)
-            done[0] += 1
-            if done[0] == n:
-                signal_self()
-            return estimate
-
-        Navigator.process = counted_process
+        signal_after_calls(Navigator, "process")
     elif where == "point":
-        add, stored = NetworkStore.add_reference_point, [0]
-
-        def counted_add(self: NetworkStore, point):
-            point_id = add(self, point)
-            stored[0] += 1
-            if stored[0] == n:
-                signal_self()
-            return point_id
-
-        NetworkStore.add_reference_point = counted_add
+        signal_after_calls(NetworkStore, "add_reference_point")
     elif where in ("commit", "create"):
         connect = NetworkStore._connect
         trigger = "COMMIT" if where == "commit" else "CREATE TABLE runs"
