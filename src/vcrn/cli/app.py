@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from vcrn.cli import config, demo, evaluate, navigate, network, odometry, recognize, simulate
+from vcrn.cli import bag, config, demo, evaluate, navigate, network, odometry, recognize, simulate
 from vcrn.errors import InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False)
@@ -38,7 +38,7 @@ def _root(
     _debug = debug
 
 
-for module in (demo, odometry, simulate, recognize, navigate, network, evaluate, config):
+for module in (demo, odometry, simulate, recognize, navigate, network, evaluate, config, bag):
     module.register(app)
 
 

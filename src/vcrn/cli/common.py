@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
+from vcrn.datasets import DatasetOptions
 from vcrn.evaluation.assessment import RunAssessment
 from vcrn.evaluation.report import cm, verdict
 from vcrn.navigation.config import Config, load_config
@@ -21,6 +22,24 @@ Settings = Annotated[
     list[str] | None,
     typer.Option("--set", help="Change one key, e.g. odometry.frontend.fast_threshold=16 (repeatable)."),
 ]
+
+LeftTopic = Annotated[str | None, typer.Option("--left", help="ROS bag: the left image topic.")]
+RightTopic = Annotated[str | None, typer.Option("--right", help="ROS bag: the right image topic.")]
+Calib = Annotated[
+    Path | None,
+    typer.Option("--calib", help="Kalibr camchain.yaml: the cameras, instead of the mission's own."),
+]
+PairTolerance = Annotated[
+    float,
+    typer.Option("--pair-tolerance-ms", min=0.0, help="ROS bag: most left-right stamp gap."),
+]
+
+
+def dataset_options(
+    left: str | None, right: str | None, calib: Path | None, tolerance_ms: float
+) -> DatasetOptions:
+    """The mission-reading options from the command line."""
+    return DatasetOptions(left, right, calib, tolerance_ms * 1e-3)
 
 
 def chosen_config(path: Path | None, settings: list[str] | None) -> Config:

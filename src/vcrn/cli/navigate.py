@@ -10,8 +10,18 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from vcrn.cli.common import ConfigFile, Settings, chosen_config, print_runs
-from vcrn.datasets import open_dataset
+from vcrn.cli.common import (
+    Calib,
+    ConfigFile,
+    LeftTopic,
+    PairTolerance,
+    RightTopic,
+    Settings,
+    chosen_config,
+    dataset_options,
+    print_runs,
+)
+from vcrn.datasets import DatasetOptions, open_dataset
 from vcrn.evaluation.experiment import SURVEY_RUN, assess_experiment, run_experiment
 from vcrn.evaluation.report import write_evaluation
 from vcrn.navigation.config import Config
@@ -20,7 +30,7 @@ from vcrn.navigation.runner import run_mission
 from vcrn.progress import console, progress_task
 from vcrn.sim.overview import scene_backdrop
 
-Mission = Annotated[Path, typer.Argument(help="Mission folder (ASL/EuRoC or KITTI).")]
+Mission = Annotated[Path, typer.Argument(help="Mission folder (ASL/EuRoC or KITTI) or ROS bag.")]
 Network = Annotated[Path, typer.Option("--network", help="Reference network file (SQLite).")]
 Sps = Annotated[Path | None, typer.Option("--sps", help="SPS model file (sps.yaml).")]
 Out = Annotated[Path, typer.Option("--out", help="Result folder.")]
@@ -37,10 +47,22 @@ def _run(
     step: int,
     overwrite: bool,
     config: Config,
+    options: DatasetOptions,
 ) -> None:
-    total = len(range(0, len(open_dataset(mission)), step))
+    total = len(range(0, len(options.open(mission)), step))
     with progress_task(f"{kind} {mission.name}", total) as advance:
-        summary = run_mission(mission, network, sps, out, kind, step, overwrite, config, on_position=advance)
+        summary = run_mission(
+            mission,
+            network,
+            sps,
+            out,
+            kind,
+            step,
+            overwrite,
+            config,
+            on_position=advance,
+            dataset_options=options,
+        )
     table = Table(title=f"{kind} {mission.name} -> {out}")
     table.add_column("reference")
     table.add_column("accepted", justify="right")
@@ -68,8 +90,13 @@ def _navigate_command(kind: RunKind, help_text: str) -> Callable[..., None]:
         overwrite: Overwrite = False,
         config: ConfigFile = None,
         settings: Settings = None,
+        left: LeftTopic = None,
+        right: RightTopic = None,
+        calib: Calib = None,
+        pair_tolerance_ms: PairTolerance = 1.0,
     ) -> None:
-        _run(mission, network, sps, out, kind, step, overwrite, chosen_config(config, settings))
+        options = dataset_options(left, right, calib, pair_tolerance_ms)
+        _run(mission, network, sps, out, kind, step, overwrite, chosen_config(config, settings), options)
 
     command.__doc__ = help_text
     return command

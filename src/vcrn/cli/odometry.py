@@ -9,9 +9,17 @@ import cv2
 import numpy as np
 import typer
 
-from vcrn.cli.common import ConfigFile, Settings, chosen_config
+from vcrn.cli.common import (
+    Calib,
+    ConfigFile,
+    LeftTopic,
+    PairTolerance,
+    RightTopic,
+    Settings,
+    chosen_config,
+    dataset_options,
+)
 from vcrn.config import dump_config
-from vcrn.datasets import open_dataset
 from vcrn.datasets.formats import write_trajectory
 from vcrn.folders import check_output_file, fresh_output_folder
 from vcrn.odometry.stereo_odometry import OdometryStep, run_odometry, trajectory_of
@@ -20,7 +28,7 @@ from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence, 
 
 
 def odometry_command(
-    dataset: Annotated[Path, typer.Argument(help="KITTI odometry or ASL/EuRoC folder.")],
+    dataset: Annotated[Path, typer.Argument(help="KITTI odometry or ASL/EuRoC folder, or a ROS bag.")],
     out: Annotated[Path, typer.Option("--out", help="Trajectory file to write.")],
     fmt: Annotated[Literal["tum", "kitti"], typer.Option("--format", help="Trajectory format.")] = "tum",
     step: Annotated[int, typer.Option("--step", min=1, help="Compute one position every N frames.")] = 1,
@@ -28,6 +36,10 @@ def odometry_command(
         int | None, typer.Option("--max-frames", min=1, help="Stop after N positions.")
     ] = None,
     threads: Annotated[int, typer.Option("--threads", min=1, help="OpenCV threads.")] = 1,
+    left: LeftTopic = None,
+    right: RightTopic = None,
+    calib: Calib = None,
+    pair_tolerance_ms: PairTolerance = 1.0,
     config: ConfigFile = None,
     settings: Settings = None,
 ) -> None:
@@ -35,8 +47,8 @@ def odometry_command(
     configuration it used goes beside the trajectory (OUT's name with .config.yaml)."""
     chosen = chosen_config(config, settings)
     cv2.setNumThreads(threads)
-    ds = open_dataset(dataset)
-    check_output_file(out, inputs=[dataset])
+    ds = dataset_options(left, right, calib, pair_tolerance_ms).open(dataset)
+    check_output_file(out, inputs=[dataset] + ([calib] if calib else []))
     total = len(range(0, len(ds), step))
     if max_frames is not None:
         total = min(total, max_frames)

@@ -38,20 +38,22 @@ def is_asl(path: Path) -> bool:
 
 @dataclass(frozen=True)
 class AslCamera:
-    """One camera's ``sensor.yaml``: raw intrinsics, distortion and ``T_body_sensor``."""
+    """One raw camera (a ``sensor.yaml``, a camchain entry): intrinsics, distortion and
+    ``T_body_sensor``; ``model`` is ``radtan`` (OpenCV's plumb bob) or ``equidistant`` (fisheye)."""
 
     K: np.ndarray
     distortion: np.ndarray
     T_body_cam: np.ndarray
     width: int
     height: int
+    model: str = "radtan"
 
 
 def read_sensor_yaml(path: Path) -> AslCamera:
     """Parse an EuRoC camera ``sensor.yaml`` (tolerates OpenCV's ``%YAML:1.0`` first line)."""
     if not path.is_file():
         raise InputError(f"{path}: camera calibration (sensor.yaml) not found")
-    lines = _read_text(path).splitlines()
+    lines = read_text(path).splitlines()
     text = "\n".join(line for line in lines if not line.startswith("%YAML"))
     try:
         data = yaml.safe_load(text)
@@ -75,29 +77,29 @@ def read_sensor_yaml(path: Path) -> AslCamera:
         raise InputError(f"{path}: NaN or infinite value in camera calibration")
     if fu <= 0 or fv <= 0 or width <= 0 or height <= 0:
         raise InputError(f"{path}: focal lengths and resolution must be positive")
-    _check_rigid(path, T)
+    check_rigid(path, T)
     K = np.array([[fu, 0, cu], [0, fv, cv], [0, 0, 1.0]])
     return AslCamera(K, distortion, T, width, height)
 
 
-def _check_rigid(path: Path, T: np.ndarray) -> None:
-    """``T_BS`` must be a rotation and a translation; anything else has no camera pose."""
+def check_rigid(path: Path, T: np.ndarray, name: str = "T_BS") -> None:
+    """A transform (``T_BS``) must be a rotation and a translation; anything else has no camera pose."""
     R = T[:3, :3]
     if np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > RIGID_TOLERANCE:
         raise InputError(
-            f"{path}: T_BS is not a rigid transform (last row {T[3].tolist()}, not [0, 0, 0, 1])"
+            f"{path}: {name} is not a rigid transform (last row {T[3].tolist()}, not [0, 0, 0, 1])"
         )
     error = float(np.abs(R.T @ R - np.eye(3)).max())
     if error > RIGID_TOLERANCE:
         raise InputError(
-            f"{path}: T_BS is not a rigid transform (rotation not orthonormal: R^T R is off the "
+            f"{path}: {name} is not a rigid transform (rotation not orthonormal: R^T R is off the "
             f"identity by {error:.3g})"
         )
     if np.linalg.det(R) < 0:
-        raise InputError(f"{path}: T_BS is not a rigid transform (rotation is a mirror: determinant -1)")
+        raise InputError(f"{path}: {name} is not a rigid transform (rotation is a mirror: determinant -1)")
 
 
-def _read_text(path: Path) -> str:
+def read_text(path: Path) -> str:
     """A file's text; a binary file is an ``InputError`` naming it."""
     try:
         return path.read_text()
@@ -116,7 +118,7 @@ def read_image_list(csv_path: Path) -> dict[int, Path]:
         raise InputError(f"{csv_path}: camera image list not found")
     images: dict[int, Path] = {}
     line_of: dict[int, int] = {}
-    for n, line in enumerate(_read_text(csv_path).splitlines(), start=1):
+    for n, line in enumerate(read_text(csv_path).splitlines(), start=1):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
@@ -141,7 +143,8 @@ def read_image_list(csv_path: Path) -> dict[int, Path]:
 class AslDataset(StereoDataset):
     """An ASL/EuRoC stereo folder; frames are paired by timestamp and rectified on load."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, calib: Path | None = None) -> None:
+        """``calib``: a Kalibr camchain to use instead of the two ``sensor.yaml`` files."""
         path = Path(path)
         self.path = path
         mav0 = path if path.name == "mav0" else path / "mav0"
@@ -164,12 +167,24 @@ class AslDataset(StereoDataset):
         self.left_files = [left_list[t] for t in stamps]
         self.right_files = [right_list[t] for t in stamps]
 
-        left_cam = read_sensor_yaml(cam0 / "sensor.yaml")
-        right_cam = read_sensor_yaml(cam1 / "sensor.yaml")
-        self.camera, self.T_cam0_rect, self._maps = _rectify(left_cam, right_cam, cam0 / "sensor.yaml")
+        if calib is None:
+            calib_path = cam0 / "sensor.yaml"
+            left_cam, right_cam = read_sensor_yaml(calib_path), read_sensor_yaml(cam1 / "sensor.yaml")
+        else:
+            from vcrn.datasets.kalibr import read_camchain  # kalibr imports this module
+
+            calib_path = Path(calib)
+            left_cam, right_cam, _ = read_camchain(calib_path)
+        self.camera, self.T_cam0_rect, self._maps = rectify(left_cam, right_cam, calib_path)
 
         gt_path = mav0 / "state_groundtruth_estimate0" / "data.csv"
-        if gt_path.is_file():
+        if gt_path.is_file() and calib is not None and np.array_equal(left_cam.T_body_cam, np.eye(4)):
+            warnings.warn(
+                f"{calib}: no T_cam_imu for cam0, so the ground truth's body frame is unknown: ground truth "
+                "left out",
+                stacklevel=2,
+            )
+        elif gt_path.is_file():
             body = read_asl_groundtruth(gt_path)
             inside = (self.timestamps >= body.timestamps[0] - 1e-9) & (
                 self.timestamps <= body.timestamps[-1] + 1e-9
@@ -193,12 +208,14 @@ class AslDataset(StereoDataset):
         return left, right, self.left_files[index]
 
 
-def _rectify(
+def rectify(
     left: AslCamera, right: AslCamera, calib_path: Path
 ) -> tuple[StereoCamera, np.ndarray, tuple | None]:
     """Rectified stereo camera, ``T_cam0_rect`` and the remap tables (None if already ideal)."""
     if (left.width, left.height) != (right.width, right.height):
         raise InputError(f"{calib_path}: left and right resolutions differ")
+    if left.model != right.model:
+        raise InputError(f"{calib_path}: the cameras' distortion models differ ({left.model}, {right.model})")
     T_c1_c0 = inv_T(right.T_body_cam) @ left.T_body_cam
     R, t = T_c1_c0[:3, :3].copy(), T_c1_c0[:3, 3].copy()
     baseline = float(np.linalg.norm(t))
@@ -220,6 +237,8 @@ def _rectify(
     if ideal:
         return raw, np.eye(4), None
     size = (left.width, left.height)
+    if left.model == "equidistant":
+        return _rectify_fisheye(left, right, calib_path, R, t)
     R1, R2, P1, P2, *_ = cv2.stereoRectify(
         left.K,
         left.distortion,
@@ -234,6 +253,27 @@ def _rectify(
     maps = (
         cv2.initUndistortRectifyMap(left.K, left.distortion, R1, P1, size, cv2.CV_16SC2),
         cv2.initUndistortRectifyMap(right.K, right.distortion, R2, P2, size, cv2.CV_16SC2),
+    )
+    rect_baseline = float(-P2[0, 3] / P2[0, 0])
+    camera = dataset_camera(
+        calib_path, P1[0, 0], P1[1, 1], P1[0, 2], P1[1, 2], rect_baseline, left.width, left.height
+    )
+    return camera, make_T(R1.T), maps
+
+
+def _rectify_fisheye(
+    left: AslCamera, right: AslCamera, calib_path: Path, R: np.ndarray, t: np.ndarray
+) -> tuple[StereoCamera, np.ndarray, tuple]:
+    """``rectify`` for equidistant (fisheye) cameras, with OpenCV's ``cv2.fisheye``; the
+    rectified view keeps only valid pixels (balance 0), as ``alpha=0`` does for radtan."""
+    size = (left.width, left.height)
+    D1, D2 = (cam.distortion.reshape(4, 1).astype(float) for cam in (left, right))
+    R1, R2, P1, P2, _ = cv2.fisheye.stereoRectify(
+        left.K, D1, right.K, D2, size, R, t.reshape(3, 1), cv2.CALIB_ZERO_DISPARITY, balance=0.0
+    )
+    maps = (
+        cv2.fisheye.initUndistortRectifyMap(left.K, D1, R1, P1, size, cv2.CV_16SC2),
+        cv2.fisheye.initUndistortRectifyMap(right.K, D2, R2, P2, size, cv2.CV_16SC2),
     )
     rect_baseline = float(-P2[0, 3] / P2[0, 0])
     camera = dataset_camera(

@@ -12,7 +12,8 @@ import numpy as np
 
 from vcrn.core.geometry import inv_T
 from vcrn.core.trajectory import Trajectory
-from vcrn.datasets import open_dataset
+from vcrn.datasets import DatasetOptions
+from vcrn.datasets.bag import is_bag
 from vcrn.datasets.formats import write_tum
 from vcrn.datasets.nav import read_nav_fixes
 from vcrn.datasets.sps import SpsModel, load_sps_model
@@ -34,19 +35,20 @@ def run_mission(
     overwrite: bool = False,
     config: Config | None = None,
     on_position: Callable[[PositionEstimate], None] | None = None,
+    dataset_options: DatasetOptions | None = None,
 ) -> dict:
     """Navigate one run and write its results, ``config.yaml`` with them; returns the summary.
 
     The run and the points it forms reach the network in one transaction, committed only once
     the results are written (into a staging folder that then replaces ``out``): a run that fails
     or is stopped leaves the network and ``out`` as they were. A survey that creates the network
-    and fails removes it again.
+    and fails removes it again. ``dataset_options``: a bag's topics, a Kalibr camchain.
     """
     config = config or Config()
     check_output_folder(out, overwrite, inputs=[mission, network])
-    dataset = open_dataset(mission)
+    dataset = (dataset_options or DatasetOptions()).open(mission)
     sps = load_sps_model(sps_path) if sps_path is not None else None
-    nav = read_nav_fixes(mission)
+    nav = None if is_bag(mission) else read_nav_fixes(mission)
     created = kind == RunKind.SURVEY and not network.exists()
     store = NetworkStore.create(network) if created else NetworkStore.open(network)
     staged = None
