@@ -23,6 +23,7 @@ from vcrn.evaluation.assessment import assess_run, load_ground_truth
 from vcrn.evaluation.report import PAPER_REFERENCES, paper_references
 from vcrn.navigation.config import Config, NavigatorConfig
 from vcrn.navigation.runner import run_mission
+from vcrn.network.store import NetworkStore
 from vcrn.sim.warped_texture import WarpedTextureConfig, WarpedTextureSequence
 
 from helpers.asl_writer import write_asl
@@ -268,3 +269,22 @@ def test_experiment_command_assesses_and_reports_every_run(site, tmp_path):
     assert set(data) == {"survey", "near"} and data["near"]["kind"] == "inspection"
     assert len(data["near"]["network_w1_error_m"]) == 20
     assert (out / "report.html").is_file() and "RMS error" in result.output
+
+
+def test_plain_vo_is_rerun_at_the_step_the_run_was_navigated_with(site, tmp_path):
+    """A run navigated at every second frame and lacking trajectory_vo.tum: its plain VO is rerun
+    on every second frame too, and gives the errors of the chain the navigator wrote."""
+    root, res, network = site
+    copy = tmp_path / "net.sqlite"
+    shutil.copyfile(network, copy)
+    with NetworkStore.open(copy) as store:
+        store.remove_run("near")
+    out = tmp_path / "near"
+    run_mission(root / "sim" / "near", copy, None, out, "inspection", step=2, config=Config(navigator=NAV))
+    assert json.loads((out / "summary.json").read_text())["step"] == 2
+    truth, survey = load_ground_truth(root / "sim" / "near"), load_ground_truth(root / "sim" / "survey")
+    written = assess_run(out, truth, survey, copy).evaluation.plain_vo_w1
+    (out / "trajectory_vo.tum").unlink()
+    rerun = assess_run(out, truth, survey, copy).evaluation.plain_vo_w1
+    assert len(rerun) == 10 and np.isfinite(rerun).all()
+    np.testing.assert_allclose(rerun, written, atol=1e-3)

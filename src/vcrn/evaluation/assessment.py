@@ -261,7 +261,7 @@ def assess_run(
                 T_w1_world,
                 gt.in_sps,
                 vo if kind != "survey" else None,
-                _step(result),
+                int(summary.get("step", 1)),  # the frame step it was navigated with
                 on_vo_position,
             )
     estimate_sps = read_estimate(result / "trajectory_sps.tum")
@@ -300,9 +300,3 @@ def assess_run(
         missing=missing,
         notes=notes,
     )
-
-
-def _step(result: Path) -> int:
-    """The frame step the run was navigated with (from the frame indices of its positions)."""
-    indices = [p[0] for p in json.loads((result / "positions.json").read_text())]
-    return int(np.median(np.diff(indices))) if len(indices) > 1 else 1

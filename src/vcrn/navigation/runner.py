@@ -63,7 +63,7 @@ def run_mission(
                     if on_position is not None:
                         on_position(estimate)
                 run = store.get_run(navigator.run.id)
-                summary = _summary(navigator, run.link_method, kind)
+                summary = _summary(navigator, run.link_method, kind, step)
                 _write(staged, navigator, run.T_w1_w2, summary, config)
         replace_folder(staged, out)
     except BaseException:
@@ -99,7 +99,7 @@ def _same_camera(a, b) -> bool:
     )
 
 
-def _summary(nav: Navigator, link_method: str | None, kind: str) -> dict:
+def _summary(nav: Navigator, link_method: str | None, kind: str, step: int) -> dict:
     events = nav.events
     vo_ms = [e.vo_ms for e in nav.estimates]
     references = [e for e in events if e["kind"] in REFERENCE_KINDS]
@@ -111,6 +111,7 @@ def _summary(nav: Navigator, link_method: str | None, kind: str) -> dict:
 
     return {
         "kind": kind,
+        "step": step,
         "positions": len(nav.estimates),
         "distance_m": round(nav.distance, 3),
         "linked": link_method,
