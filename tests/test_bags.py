@@ -19,6 +19,7 @@ from vcrn.core.geometry import inv_T
 from vcrn.datasets import open_dataset
 from vcrn.datasets.asl import read_image_list, read_sensor_yaml
 from vcrn.errors import InputError
+from vcrn.network.store import NetworkStore
 from vcrn.odometry.stereo_odometry import run_odometry, trajectory_of
 
 from helpers.cli import run_vcrn
@@ -366,3 +367,12 @@ def test_equidistant_camchain_is_rectified(euroc, tmp_path):
         error = np.abs(again[inner].astype(float) - original[inner]).mean()
         print(f"fisheye round trip: mean absolute difference {error:.2f} grey levels")
         assert error < 4.0
+
+
+def test_a_run_from_a_bag_is_stored_under_the_bags_name(tmp_path):
+    bag = synthetic_bag(tmp_path / "data")
+    network = tmp_path / "net.sqlite"
+    result = run_vcrn("survey", bag, "--network", network, "--out", tmp_path / "res")
+    assert result.returncode == 0, result.stderr
+    with NetworkStore.open(network, readonly=True) as store:
+        assert [r.name for r in store.runs()] == [bag.stem]

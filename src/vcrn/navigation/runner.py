@@ -49,15 +49,16 @@ def run_mission(
     dataset = (dataset_options or DatasetOptions()).open(mission)
     sps = load_sps_model(sps_path) if sps_path is not None else None
     nav = None if is_bag(mission) else read_nav_fixes(mission)
+    name = mission.stem if mission.is_file() else mission.name  # a ROS 1 bag: its name without .bag
     created = kind == RunKind.SURVEY and not network.exists()
     store = NetworkStore.create(network) if created else NetworkStore.open(network)
     staged = None
     try:
         with store:
-            _check_compatible(store, network, dataset.camera, sps, kind, mission.name)
+            _check_compatible(store, network, dataset.camera, sps, kind, name)
             staged = staging_folder(out)
-            with store.transaction(f"store run {mission.name!r}"):
-                navigator = Navigator(store, dataset.camera, sps, mission.name, kind, nav, config)
+            with store.transaction(f"store run {name!r}"):
+                navigator = Navigator(store, dataset.camera, sps, name, kind, nav, config)
                 for i in range(0, len(dataset), step):
                     estimate = navigator.process(dataset[i])
                     if on_position is not None:
