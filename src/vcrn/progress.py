@@ -3,7 +3,7 @@ progress bar."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 from rich.console import Console
@@ -25,23 +25,41 @@ def progress_bar(disable: bool = False) -> Progress:
     )
 
 
+class ProgressTask:
+    """One task's progress bar, shown from its ``start`` or first ``advance`` on, so that a job
+    refused before any work ends with its one error line alone."""
+
+    def __init__(self, description: str, total: int | None = None) -> None:
+        self._bar = progress_bar()
+        self._description = description
+        self._total = total
+        self._task: TaskID | None = None
+
+    def start(self, total: int) -> None:
+        """Show the bar with ``total`` steps (for a job that knows its size only once it began)."""
+        self._total = total
+        self._show()
+
+    def advance(self, *_: object) -> None:
+        """One step done; any arguments are ignored, so it serves as a per-position callback."""
+        self._show()
+        self._bar.advance(self._task)
+
+    def _show(self) -> None:
+        if self._task is None:
+            self._bar.start()
+            self._task = self._bar.add_task(self._description, total=self._total)
+
+    def close(self) -> None:
+        if self._task is not None:
+            self._bar.stop()
+
+
 @contextmanager
-def progress_task(description: str, total: int) -> Iterator[Callable[..., None]]:
-    """One task's progress bar, shown from its first step on: a job refused before any work
-    ends with its one error line alone. Yields the function that advances it (any arguments are
-    ignored, so it serves as a per-position callback)."""
-    bar = progress_bar()
-    task: TaskID | None = None
-
-    def advance(*_: object) -> None:
-        nonlocal task
-        if task is None:
-            bar.start()
-            task = bar.add_task(description, total=total)
-        bar.advance(task)
-
+def progress_task(description: str, total: int | None = None) -> Iterator[ProgressTask]:
+    """A ``ProgressTask`` that is closed at the end of the block."""
+    task = ProgressTask(description, total)
     try:
-        yield advance
+        yield task
     finally:
-        if task is not None:
-            bar.stop()
+        task.close()

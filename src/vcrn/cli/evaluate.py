@@ -68,8 +68,8 @@ def evaluate_command(
         run = assess_run(result, truth, survey, network, vo_dataset=images)
     else:
         total = len(json.loads((result / "positions.json").read_text()))
-        with progress_task(f"plain VO {result.name}", total) as advance:
-            run = assess_run(result, truth, survey, network, vo_dataset=images, on_vo_position=advance)
+        with progress_task(f"plain VO {result.name}", total) as bar:
+            run = assess_run(result, truth, survey, network, vo_dataset=images, on_vo_position=bar.advance)
     print_runs([run])
     settings = {"result": str(result), "ground truth": str(gt), "survey ground truth": str(survey_gt)}
     backdrop = scene_backdrop(truth.sim_root) if truth is not None and truth.sim_root is not None else None

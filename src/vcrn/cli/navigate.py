@@ -49,8 +49,7 @@ def _run(
     config: Config,
     options: DatasetOptions,
 ) -> None:
-    total = len(range(0, len(options.open(mission)), step))
-    with progress_task(f"{kind} {mission.name}", total) as advance:
+    with progress_task(f"{kind} {mission.name}") as bar:
         summary = run_mission(
             mission,
             network,
@@ -60,7 +59,8 @@ def _run(
             step,
             overwrite,
             config,
-            on_position=advance,
+            on_start=bar.start,
+            on_position=bar.advance,
             dataset_options=options,
         )
     table = Table(title=f"{kind} {mission.name} -> {out}")
@@ -123,13 +123,13 @@ def experiment_command(
     evaluation.json and the report."""
     names = tuple(r for r in runs.split(",") if r)
     total = sum(len(open_dataset(sim / n)) for n in (SURVEY_RUN, *names))
-    with progress_task("experiment", total) as advance:
+    with progress_task("experiment", total) as bar:
         results = run_experiment(
             sim,
             out,
             names,
             chosen_config(config, settings),
-            on_position=advance,
+            on_position=bar.advance,
             overwrite=overwrite,
         )
     assessed = assess_experiment(sim, out, names, results)

@@ -53,13 +53,13 @@ def odometry_command(
     if max_frames is not None:
         total = min(total, max_frames)
     steps: list[OdometryStep] = []
-    with progress_task(f"odometry {dataset.name}", total) as advance:
+    with progress_task(f"odometry {dataset.name}", total) as bar:
         for s in run_odometry(ds, chosen.odometry, step=step, max_frames=max_frames):
             s.features = None  # the trajectory is all we keep; features would grow memory per position
             steps.append(s)
             if s.status == "failed":
                 console.print(f"[yellow]position {s.index}: tracking failed ({s.reason}); pose predicted")
-            advance()
+            bar.advance()
     traj = trajectory_of(steps)
     write_trajectory(out, traj, fmt)
     out.with_name(f"{out.stem}.config.yaml").write_text(dump_config(chosen))

@@ -53,8 +53,8 @@ def run_demo(
         scenario, sim, runs=list(names), every=settings.every, with_depth=False, source=f"preset {PRESET}"
     )
     sizes = {n: len(open_dataset(sim / n)) for n in names}
-    with progress_task("navigate survey + working runs", sum(sizes.values())) as advance:
-        evaluations = run_experiment(sim, results, WORKING_RUNS, config, on_position=advance)
+    with progress_task("navigate survey + working runs", sum(sizes.values())) as bar:
+        evaluations = run_experiment(sim, results, WORKING_RUNS, config, on_position=bar.advance)
     runs = assess_experiment(sim, results, WORKING_RUNS, evaluations)
     report_settings = {
         "scenario": f"built-in preset '{PRESET}' (runs {', '.join(names)})",

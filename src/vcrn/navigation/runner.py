@@ -36,6 +36,7 @@ def run_mission(
     config: Config | None = None,
     on_position: Callable[[PositionEstimate], None] | None = None,
     dataset_options: DatasetOptions | None = None,
+    on_start: Callable[[int], None] | None = None,
 ) -> dict:
     """Navigate one run and write its results, ``config.yaml`` with them; returns the summary.
 
@@ -43,6 +44,7 @@ def run_mission(
     the results are written (into a staging folder that then replaces ``out``): a run that fails
     or is stopped leaves the network and ``out`` as they were. A survey that creates the network
     and fails removes it again. ``dataset_options``: a bag's topics, a Kalibr camchain.
+    ``on_start`` gets the number of positions once the inputs are checked, before the first.
     """
     config = config or Config()
     check_output_folder(out, overwrite, inputs=[mission, network])
@@ -59,7 +61,10 @@ def run_mission(
             staged = staging_folder(out)
             with store.transaction(f"store run {name!r}"):
                 navigator = Navigator(store, dataset.camera, sps, name, kind, nav, config)
-                for i in range(0, len(dataset), step):
+                frames = range(0, len(dataset), step)
+                if on_start is not None:
+                    on_start(len(frames))
+                for i in frames:
                     estimate = navigator.process(dataset[i])
                     if on_position is not None:
                         on_position(estimate)
